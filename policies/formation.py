@@ -54,6 +54,12 @@ Tracked (``dev_*`` sample columns; NaN for the other spacecraft): the chief's ab
 for the deputy ``formation_de_err_m``, ``formation_di_err_m``, ``formation_along_err_m`` (a dlambda
 error) and ``formation_rn_sep_m``. ``boxes()`` is empty (the boxes differ per spacecraft); the
 formation's figures are in ``summary_extra``.
+
+The pieces: :mod:`policies.formation_model` (the kernels: the ROE Gauss matrix, the safety rows),
+:mod:`policies.formation_keeping` (the deputy's ROE keeping plan), :mod:`policies.formation_burns` (burn
+times, replication of the chief's burns, rows -> impulses and finite burns) and
+:mod:`policies.formation_summary` (the pair's headline figures); this module holds the config and the
+policy the registry names ``formation`` (chief handling, checks, break-up, engine hooks).
 """
 
 from __future__ import annotations
@@ -65,21 +71,18 @@ import numpy as np
 
 from policies.absolute import AbsolutePolicy
 from policies.base import Param, PolicyBase, PolicyContext
-from policies.keeping import drag_along_track_mps2
-from policies.qp import L1ImpulsePlanner, QPSettings
-from sim.constants import G0_MPS2, JULIAN_YEAR_S
+from policies.formation_burns import FormationBurns
+from policies.formation_keeping import OUT_NAMES, PLAN_SETTINGS, SAFETY, DeputyKeeping
+from policies.formation_model import NS, gauss_roe_matrix
+from policies.formation_summary import formation_summary
 from sim.errors import ConfigError
 from sim.fleet import FleetView
-from sim.manoeuvres import BurnTable, ImpulseTable, Plan
-from sim.mean_elements import secular_rates
-from sim.record.formation import formation_table, orbit_min_rn_separation_m
-from sim.roe import ei_angle_rad, roe_from_mean, roe_stm_j2
+from sim.manoeuvres import Plan
+from sim.record.formation import orbit_min_rn_separation_m
+from sim.roe import roe_from_mean
 
-NS = 1_000_000_000
-#: Plans aim inside the boxes by this factor (linear model, ADMM tolerance).
-SAFETY = 0.9
-PLAN_SETTINGS = QPSettings(eps_abs=2e-3, eps_rel=2e-3, eps_prim_inf=2e-4, eps_dual_inf=2e-4, rho=0.1, max_iter=4000)
-OUT_NAMES = ("da", "dlambda", "dex", "dey", "dix", "diy", "safe_minus", "safe_plus")
+__all__ = ["NS", "OUT_NAMES", "PLAN_SETTINGS", "SAFETY", "FormationConfig", "FormationPolicy", "formation_summary",
+           "gauss_roe_matrix"]
 
 
 @dataclass(frozen=True)
@@ -105,25 +108,7 @@ class FormationConfig:
     breakup_along_track_m: float
 
 
-def gauss_roe_matrix(u_rad, n_radps: float) -> np.ndarray:
-    """Change of ``a roe`` (m) per unit RTN impulse (m/s) at chief argument of latitude ``u``: (..., 6, 3).
-
-    Near-circular Gauss variational equations in ROE form (D'Amico 2010, ch. 2), divided by the mean
-    motion ``n``; checked against exact Keplerian impulses in the tests.
-    """
-    u = np.asarray(u_rad, dtype=float)
-    c, s, z = np.cos(u), np.sin(u), np.zeros_like(u)
-    rows = [[z, 2 + z, z], [-2 + z, z, z], [s, 2 * c, z], [-c, 2 * s, z], [z, z, c], [z, z, s]]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2) / n_radps
-
-
-def _safety_rows(y: np.ndarray, e_hat: np.ndarray) -> np.ndarray:
-    """``(e . a de - a da, e . a de + a da)`` from ``a roe`` (..., 6): (..., 2)."""
-    proj = y[..., 2] * e_hat[0] + y[..., 3] * e_hat[1]
-    return np.stack([proj - y[..., 0], proj + y[..., 0]], axis=-1)
-
-
-class FormationPolicy(PolicyBase):
+class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
     """Chief ground-track keeping plus deputy helix keeping on ROE (module docstring).
 
     ==============  ========================================================================
@@ -286,209 +271,6 @@ class FormationPolicy(PolicyBase):
             rows += self._formation_rows(view, taken)
         return self._to_plan(view, rows)
 
-    def _duration_s(self, view: FleetView, k: int, dv_mps: float) -> float:
-        """Burn time of an impulse of ``dv_mps`` with satellite ``k``'s thruster (0 without a thrust level)."""
-        thrust, isp, mass = float(view.thrust_n[k]), float(view.isp_s[k]), float(view.mass_kg[k])
-        if not (np.isfinite(thrust) and thrust > 0) or dv_mps <= 0:
-            return 0.0
-        return mass * (1.0 - np.exp(-dv_mps / (isp * G0_MPS2))) * isp * G0_MPS2 / thrust
-
-    def _interval(self, view: FleetView, row: dict) -> tuple[int, int]:
-        """``(start, end)`` ns of the burn a row becomes (an impulse: its instant)."""
-        k = view.ids.index(row["sat_id"])
-        dv = float(np.linalg.norm([row.get("dv_r_mps", 0.0), row.get("dv_t_mps", 0.0), row.get("dv_n_mps", 0.0)]))
-        half = 0.5 * self._duration_s(view, k, dv) * NS
-        return int(row["t_ns"] - half), int(row["t_ns"] + half)
-
-    def _replicas(self, view: FleetView, chief_rows: list[dict]) -> list[dict]:
-        """The deputy's copies of the chief's burns (long normal parts split, :meth:`_split_normal`)."""
-        return self._split_normal(view, [dict(r, sat_id=self.deputy, kind="replicate") for r in chief_rows])
-
-    def _clear_of_reserved(self, view: FleetView, rows: list[dict]) -> list[dict]:
-        """The chief's rows moved by whole orbits (same arguments of latitude) until their replicas on the
-        deputy clear the deputy's committed burns."""
-        period = self._grid(view)[3]
-        margin = 60 * NS
-        for k in range(64):
-            moved = [dict(r, t_ns=int(r["t_ns"] + round(k * period * NS))) for r in rows]
-            spans = [self._interval(view, r) for r in self._replicas(view, moved)]
-            if not any(a < e + margin and s < b + margin for a, b in spans for s, e in self.reserved):
-                return moved
-        return rows
-
-    # ------------------------------------------------------------------ deputy ROE keeping
-    def _grid(self, view: FleetView):
-        """Chief mean motion and argument-of-latitude rate, period, and the model's time scales."""
-        c = view.mean_ns[self.kc]
-        mu = view.earth.mu_m3ps2
-        n = float(np.sqrt(mu / c[0] ** 3))
-        u_dot = float(secular_rates(c, view.earth)[5])
-        return c, n, u_dot, 2 * np.pi / u_dot
-
-    def _check_times(self, period: float) -> np.ndarray:
-        s, w = self.config.slots_per_orbit, self.config.window_orbits
-        between = (np.arange(s * w) + 0.5) / s  # one row between each pair of slots: during the manoeuvres
-        after = w + np.array([0.5, 1.0, 2.0])
-        later = np.arange(w + 4, self.config.max_orbits + 1, 2.0)  # de rotates slowly: every other orbit
-        return np.concatenate([between, after, later]) * period
-
-    def _planner(self, chief: np.ndarray, phase_index: int):
-        """Check times (m,) and a fresh L1 planner for a window starting at slot phase ``phase_index``.
-
-        The response is built for the chief's ``a`` rounded to 1 km and ``i`` to 1e-4 rad (circular), so it
-        depends on the grid cell only, not on when it was first needed."""
-        s, w = self.config.slots_per_orbit, self.config.window_orbits
-        key = (round(float(chief[0]), -3), round(float(chief[3]), 4), phase_index)
-        if key not in self._planners:
-            chief = np.array([key[0], 0.0, 0.0, key[1], 0.0, 0.0])
-            n = float(np.sqrt(self.context.earth.mu_m3ps2 / key[0] ** 3))
-            period = 2 * np.pi / float(secular_rates(chief, self.context.earth)[5])
-            slots = np.arange(s * w) * period / s
-            u_slots = 2 * np.pi * (phase_index + np.arange(s * w)) / s
-            tc = self._check_times(period)
-            dt = tc[:, None] - slots[None, :]
-            phi = roe_stm_j2(chief, np.clip(dt, 0.0, None).ravel(), self.context.earth).reshape(dt.shape + (6, 6))
-            b = gauss_roe_matrix(u_slots, n)  # (k, 6, 3)
-            g = np.einsum("mkij,kjc->mikc", phi, b) * (dt > 0)[:, None, :, None]  # (m, 6, k, 3)
-            safe = _safety_rows(np.moveaxis(g, 1, -1), self.e_hat)  # (m, k, 3, 2)
-            g = np.concatenate([g, np.moveaxis(safe, -1, 1)], axis=1)
-            self._planners[key] = (tc, g)
-        # a new solver per plan (the response is cached): no warm start carried over from earlier plans, so a
-        # plan depends on the state at its check only and a resumed run plans as an uninterrupted one
-        tc, g = self._planners[key]
-        k = g.shape[2]
-        tilt = 1.0 + 1e-2 * np.arange(k) / max(k - 1, 1)
-        return tc, L1ImpulsePlanner(g, regularisation=self.REGULARISATION, settings=PLAN_SETTINGS, slot_weights=tilt)
-
-    def _free(self, chief: np.ndarray, y_now: np.ndarray, tau_s: np.ndarray, d_t_mps2: float, n: float) -> np.ndarray:
-        """Free ``a roe`` (m, 6) at times ``tau_s`` from now: J2 STM plus the differential drag response."""
-        phi = roe_stm_j2(chief, tau_s, self.context.earth)
-        y = np.einsum("mij,j->mi", phi, y_now)
-        y[:, 0] += 2.0 * d_t_mps2 * tau_s / n
-        y[:, 1] += -1.5 * d_t_mps2 * tau_s**2
-        return y
-
-    def _outputs(self, y: np.ndarray) -> np.ndarray:
-        return np.concatenate([y - self.target_m, _safety_rows(y, self.e_hat)], axis=-1)
-
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        c = self.config
-        half = np.array([c.da_box_m, c.along_track_box_m, c.de_box_m, c.de_box_m, c.di_box_m, c.di_box_m])
-        lo = np.r_[-SAFETY * half, np.full(2, self.limit_m + c.safety_margin_m)]
-        hi = np.r_[SAFETY * half, np.full(2, np.inf)]
-        return lo, hi
-
-    def _formation_rows(self, view: FleetView, taken: list[tuple[int, int]]) -> list[dict]:
-        c = self.config
-        chief, n, u_dot, period = self._grid(view)
-        y_now = self._roe_m(view)
-        ball = view.cd_area_m2[[self.kc, self.kd]] / view.mass_kg[[self.kc, self.kd]]
-        drag = drag_along_track_mps2(view.mean_ns[[self.kc, self.kd]], ball, self.context.atmosphere, view.earth,
-                                     view.t_s)
-        d_t = float(drag[1] - drag[0])
-        lo, hi = self._bounds()
-        lookahead = self.context.check_interval_s + (c.lead_orbits + c.window_orbits + 1) * period
-        probe_t = np.arange(0.0, lookahead + 1.0, period / 4)
-        probe = self._outputs(self._free(chief, y_now, probe_t, d_t, n))
-        if not np.any((probe < lo) | (probe > hi)):
-            return []
-        # the window opens at the first slot phase of the chief's mean argument of latitude after the lead
-        s = c.slots_per_orbit
-        u_now = float(np.mod(chief[5], 2 * np.pi))
-        p = int(np.ceil((u_now + c.lead_orbits * 2 * np.pi) / (2 * np.pi / s)))
-        dt_w = (p * 2 * np.pi / s - u_now) / u_dot
-        tc, planner = self._planner(chief, p % s)
-        dv_max = c.max_dv_per_burn_mps
-        thrust = float(view.thrust_n[self.kd])
-        if np.isfinite(thrust) and thrust > 0:
-            dv_max = min(dv_max, 0.8 * (period / s) * thrust / float(view.mass_kg[self.kd]))
-        half = 0.5 * self._duration_s(view, self.kd, dv_max) * NS + 60 * NS
-        for _ in range(4):  # slots must keep clear of the deputy's committed burns: else a later orbit
-            t_slot = view.t_ns + np.round((dt_w + np.arange(s * c.window_orbits) * period / s) * NS)
-            allowed = np.array([not any(t - half < b and a < t + half for a, b in taken) for t in t_slot])
-            if allowed.sum() >= 2:
-                break
-            dt_w += period
-        y_free = self._free(chief, y_now, dt_w + tc, d_t, n)
-        free = self._outputs(y_free)
-        rate = abs(roe_stm_j2(chief, [1.0], self.context.earth)[0, 3, 2]) * np.hypot(*self.target_m[2:4])
-        cross = 2 * SAFETY * c.de_box_m / rate if rate > 0 else np.inf
-        horizon = float(np.clip(c.horizon_factor * cross, (c.window_orbits + 1) * period, tc[-1]))
-        lower, upper = np.broadcast_to(lo, free.shape).copy(), np.broadcast_to(hi, free.shape).copy()
-        after = tc > c.window_orbits * period  # after the last slot: no drift left (a da within da_hold)
-        lower[after, 0], upper[after, 0] = -c.da_hold_m, c.da_hold_m
-        lower[tc > horizon], upper[tc > horizon] = -np.inf, np.inf
-        plan = None
-        err_free = np.abs(free[:, :6])
-        for attempt in range(9):
-            if attempt in (1, 2):  # a shorter horizon
-                lower[tc > horizon * (0.7, 0.5)[attempt - 1]] = -np.inf
-                upper[tc > horizon * (0.7, 0.5)[attempt - 1]] = np.inf
-            elif attempt in (3, 4, 5):  # acquisition: the first rows may stay outside (the box is too far)
-                early = tc <= (c.window_orbits + 2 ** (attempt - 3)) * period
-                lower[early, :6], upper[early, :6] = -np.inf, np.inf
-                lower[early, 6:] = np.minimum(lower[early, 6:], free[early, 6:])
-            elif attempt >= 6:  # a partial correction: reduce the errors by half (a fifth, a twentieth) and
-                keep = (0.5, 0.8, 0.95)[attempt - 6]  # leave the separation no worse than the free drift
-                late = np.isfinite(upper[:, 2])
-                wide = np.maximum(upper[late, :6], keep * err_free[late])
-                lower[late, :6], upper[late, :6] = -wide, wide
-                lower[:, 6:] = np.minimum(lower[:, 6:], free[:, 6:])
-            plan = planner.solve(free, lower, upper, dv_max, allowed)
-            if plan.ok:
-                plan = self._enforce_separation(planner, free, lower, upper, dv_max, allowed, plan, chief[0])
-            if plan.ok:
-                plan = self._sparsify(planner, free, lower, upper, dv_max, allowed, plan, chief[0])
-                break
-        self.last_plan = {"attempt": attempt, "horizon_s": horizon, "status": plan.status}
-        self.n_plans += 1
-        if plan is None or not plan.ok:
-            self.n_fallbacks += 1
-            self._events.append(("plan_fallback", f"{self.name}: OSQP {plan.status}: {plan.message}; "
-                                                  "no formation burn this check", self.deputy))
-            return []
-        floor = max(1e-6, 1e-3 * float(np.max(np.abs(plan.dv_mps), initial=0.0)))
-        rows = []
-        for j in range(plan.dv_mps.shape[0]):
-            dv = plan.dv_mps[j]
-            if np.abs(dv).sum() < floor:
-                continue
-            t_ns = view.t_ns + int(round((dt_w + j * period / s) * NS))
-            rows.append({"sat_id": self.deputy, "t_ns": t_ns, "dv_r_mps": float(dv[0]), "dv_t_mps": float(dv[1]),
-                         "dv_n_mps": float(dv[2]), "kind": "formation", "policy": self.name})
-        return rows
-
-    def _sparsify(self, planner, free, lower, upper, dv_max, allowed, plan, a_m):
-        """Re-solve with only the slots that carry >= 5 % of the plan's L1 norm (the small quadratic term
-        spreads a degenerate L1 optimum over neighbouring slots; fewer, larger burns cost the same)."""
-        weight = np.abs(plan.dv_mps).sum(axis=1)
-        keep = weight >= 0.05 * weight.sum()
-        if keep.all() or not keep.any():
-            return plan
-        mask = keep if allowed is None else keep & allowed
-        sparse = planner.solve(free, lower, upper, dv_max, mask)
-        if sparse.ok:
-            sparse = self._enforce_separation(planner, free, lower, upper, dv_max, mask, sparse, a_m)
-        return sparse if sparse.ok and sparse.total_dv_mps <= 1.05 * plan.total_dv_mps else plan
-
-    def _enforce_separation(self, planner, free, lower, upper, dv_max, allowed, plan, a_m):
-        """Check the plan's predicted ROE with the exact orbit-minimum separation; raise the bound if short."""
-        lower = lower.copy()
-        # the limit, or (where the free drift is already below it) no worse than the free drift
-        need = np.minimum(self.limit_m, orbit_min_rn_separation_m((free[:, :6] + self.target_m) / a_m, a_m))
-        for _ in range(3):
-            y = plan.predicted[:, :6] + self.target_m  # the planner's predicted a roe at the check rows
-            rows = np.isfinite(lower[:, 6])
-            sep = orbit_min_rn_separation_m(y / a_m, a_m)
-            short = float(np.max(np.where(rows, need - sep, -np.inf), initial=-np.inf))
-            if short <= 0:
-                return plan
-            lower[rows, 6:] += short + 1.0
-            plan = planner.solve(free, lower, upper, dv_max, allowed)
-            if not plan.ok:
-                return plan
-        return dataclasses.replace(plan, ok=False, status="unsafe", message="separation bound not met after 3 tries")
-
     # ------------------------------------------------------------------ break-up
     def _breakup(self, view: FleetView, out_c: bool, out_d: bool) -> list[dict]:
         self.mode = "broken"
@@ -518,67 +300,6 @@ class FormationPolicy(PolicyBase):
                              f"{c.breakup_dv_mps:.3f} m/s burns {half_orbits:.1f} orbits apart", by))
         return rows
 
-    # ------------------------------------------------------------------ rows -> plan
-    def _split_normal(self, view: FleetView, rows: list[dict]) -> list[dict]:
-        """Deputy burns longer than ``max_burn_arc_orbits``: the normal part goes into pieces at the same
-        argument of latitude on the following orbits, each enlarged by ``1 / sinc(du / 2)`` (a constant
-        normal thrust over an arc ``du`` changes di by ``sinc(du / 2)`` times its dv: exact for the normal
-        component). The in-plane part stays one burn (its effect on da does not depend on the arc)."""
-        _, _, u_dot, period = self._grid(view)
-        max_s = self.config.max_burn_arc_orbits * period
-        out = []
-        for r in rows:
-            dv = np.array([r.get("dv_r_mps", 0.0), r.get("dv_t_mps", 0.0), r.get("dv_n_mps", 0.0)])
-            if r["sat_id"] != self.deputy or dv[2] == 0.0 or self._duration_s(view, self.kd,
-                                                                            float(np.linalg.norm(dv))) <= max_s:
-                out.append(r)
-                continue
-            pieces = int(np.ceil(self._duration_s(view, self.kd, abs(dv[2])) / max_s))
-            if pieces <= 1:  # the in-plane part makes it long: nothing to split
-                out.append(r)
-                continue
-            in_plane = bool(np.hypot(dv[0], dv[1]) > 0)
-            if in_plane:
-                out.append(dict(r, dv_n_mps=0.0))
-            piece = dv[2] / pieces
-            for _ in range(2):  # the enlarged piece burns a little longer: one more pass
-                half_arc = 0.5 * u_dot * self._duration_s(view, self.kd, abs(piece))
-                piece = dv[2] / pieces / (np.sin(half_arc) / half_arc)
-            out += [dict(r, dv_r_mps=0.0, dv_t_mps=0.0, dv_n_mps=float(piece),
-                         t_ns=int(r["t_ns"] + round((j + in_plane) * period * NS))) for j in range(pieces)]
-        return out
-
-    def _to_plan(self, view: FleetView, rows: list[dict]) -> Plan:
-        """Impulses, or finite RTN burns centred on them where the thrust level needs it (a burn that
-        would overlap the previous one of its satellite starts after it). The deputy's burns are
-        remembered (``reserved``) so later plans keep clear of them."""
-        imp, burns = [], []
-        free_at: dict[str, int] = {}
-        spacing_ns = int(self._grid(view)[3] / self.config.slots_per_orbit * NS)
-        for r in sorted(rows, key=lambda r: (r["sat_id"], r["t_ns"])):
-            sat = r["sat_id"]
-            dv = np.array([r.get("dv_r_mps", 0.0), r.get("dv_t_mps", 0.0), r.get("dv_n_mps", 0.0)])
-            mag = float(np.linalg.norm(dv))
-            if mag <= 0:
-                continue
-            duration = self._duration_s(view, view.ids.index(sat), mag)
-            start = max(int(r["t_ns"] - duration / 2 * NS), view.t_ns, free_at.get(sat, view.t_ns))
-            if duration >= self.config.finite_burn_min_s:
-                d = dv / mag
-                burns.append({"sat_id": sat, "t_ns": start, "duration_s": duration, "thrust_n": float(view.thrust_n[
-                    view.ids.index(sat)]), "attitude": "rtn", "dir_1": d[0], "dir_2": d[1], "dir_3": d[2],
-                    "kind": r["kind"], "policy": self.name})
-            else:
-                start, duration = max(int(r["t_ns"]), free_at.get(sat, view.t_ns)), 0.0
-                imp.append(dict(r, t_ns=start))
-            end = start + int(np.ceil(duration * NS))
-            free_at[sat] = end + NS
-            if sat == self.deputy:
-                self.reserved.append((start, end))
-            if r["kind"] in ("formation", "breakup"):
-                self.busy_until_ns[sat] = max(self.busy_until_ns[sat], end + spacing_ns)
-        return Plan(impulses=ImpulseTable.from_rows(imp), burns=BurnTable.from_rows(burns))
-
     # ------------------------------------------------------------------ engine hooks
     def drain_events(self) -> list[tuple[str, str, str]]:
         out, self._events = self._events, []
@@ -603,56 +324,3 @@ class FormationPolicy(PolicyBase):
         return {"formation": {"pairs": [formation_summary(
             samples, manoeuvres, duration_s, self.chief, self.deputy, self.context.earth, self.limit_m,
             self.target_m / float(self.context.nominal_mean[self.kc, 0]), self.breakup.get("t_ns"))]}}
-
-
-def formation_summary(samples, manoeuvres, duration_s: float, chief: str, deputy: str, earth, limit_m: float,
-                      target_roe: np.ndarray, breakup_t_ns: int | None = None) -> dict:
-    """Headline figures of one pair, from the samples (osculating states) and the executed manoeuvres.
-
-    ``min_rn_separation_m`` is the smallest orbit-minimum radial-normal separation over the samples while
-    the formation is kept (before a break-up), ``min_rn_instant_m`` the smallest instantaneous one and
-    ``min_distance_m`` the smallest 3-D distance over the whole run. The RMS errors compare the relative
-    RTN position with the one the target ROE imply at the chief's mean argument of latitude (kept period).
-    ``dv_per_year_mps`` and ``n_manoeuvres`` are the deputy's (all its burns); the chief's and the
-    deputy's formation-only share are given too, with ``de_keeping_estimate_mps_per_day`` =
-    ``n |a de| |kappa Q| / 2``, the cost of holding de against its J2 rotation with tangential pairs.
-    """
-    table = formation_table(samples, [(chief, deputy)], earth, limit_m, {(chief, deputy): target_roe})
-    kept = table if breakup_t_ns is None else table[table["t_ns"] < breakup_t_ns]
-    years = duration_s / JULIAN_YEAR_S if duration_s > 0 else np.nan
-    ex = manoeuvres[manoeuvres["status"] == "executed"] if len(manoeuvres) else manoeuvres
-
-    def dv_of(sat: str, kinds=None) -> tuple[float, int]:
-        if not len(ex):
-            return 0.0, 0
-        sel = ex[ex["sat_id"] == sat]
-        if kinds is not None:
-            sel = sel[sel["kind"].isin(kinds)]
-        return float(sel["dv_mps"].sum()), int(len(sel))
-
-    dv_d, n_d = dv_of(deputy)
-    dv_c, n_c = dv_of(chief)
-    dv_f, n_f = dv_of(deputy, ("formation",))
-    rms = lambda x: float(np.sqrt(np.nanmean(np.square(x)))) if len(x) else None  # noqa: E731
-    chief_rows = samples[samples["sat_id"] == chief]
-    a_c, i_c = (float(np.nanmean(chief_rows[k])) for k in ("mean_a_m", "mean_i_rad"))
-    rate = abs(roe_stm_j2(np.array([a_c, 0.0, 0.0, i_c, 0.0, 0.0]), [1.0], earth)[0, 3, 2])
-    n = np.sqrt(earth.mu_m3ps2 / a_c**3)
-    nan_none = lambda v: None if v is None or not np.isfinite(v) else float(v)  # noqa: E731
-    return {
-        "chief": chief, "deputy": deputy, "limit_m": float(limit_m),
-        "min_rn_separation_m": nan_none(float(np.nanmin(kept["rn_sep_m"])) if len(kept) else None),
-        "min_rn_instant_m": nan_none(float(np.nanmin(kept["rn_now_m"])) if len(kept) else None),
-        "min_distance_m": nan_none(float(np.nanmin(table["distance_m"])) if len(table) else None),
-        "rms_cross_track_error_m": rms(kept["r_rtn_n_m"] - kept["target_n_m"]),
-        "rms_along_track_error_m": rms(kept["r_rtn_t_m"] - kept["target_t_m"]),
-        "rms_radial_error_m": rms(kept["r_rtn_r_m"] - kept["target_r_m"]),
-        "max_ei_angle_deg": nan_none(float(np.nanmax(kept["ei_angle_deg"])) if len(kept) else None),
-        "dv_per_year_mps": dv_d / years, "n_manoeuvres": n_d,
-        "formation_dv_per_year_mps": dv_f / years, "n_formation_manoeuvres": n_f,
-        "chief_dv_per_year_mps": dv_c / years, "chief_n_manoeuvres": n_c,
-        "de_keeping_estimate_mps_per_day": float(n * np.hypot(*target_roe[2:4]) * a_c * rate * 86400.0 / 2.0),
-        "breakup_t_ns": None if breakup_t_ns is None else int(breakup_t_ns),
-        "ei_angle_at_end_deg": nan_none(float(np.rad2deg(ei_angle_rad(
-            np.r_[0, 0, table[["de_x_m", "de_y_m", "di_x_m", "di_y_m"]].to_numpy()[-1]])))) if len(table) else None,
-    }
