@@ -24,6 +24,11 @@ from sim.propagation.numerical import STATUS_OK, propagate_fleet
 NS = 1_000_000_000
 #: Longest single propagation call, s (keeps density fits and dense output local).
 MAX_STEP_S = 86400.0
+#: Smallest group sharing one clock and one span that the mean-element fast path takes; smaller groups
+#: (a satellite catching up after its own burn, say) go through the numerical integrator's lanes, which
+#: is cheaper for them: the mean path's cost per call (osculating -> mean iteration, set-up) does not
+#: shrink with the group. Measured by ``benchmarks/keeping.py --fidelity mean``, see DESIGN.md.
+MEAN_MIN_GROUP = 16
 
 
 class FleetAdvance:
@@ -94,12 +99,18 @@ class FleetAdvance:
     def _propagate_group(self, sel: np.ndarray, dt_s: np.ndarray, thrust: bool, t0_ns: np.ndarray) -> None:
         """Propagate satellites ``sel`` by their spans ``dt_s`` (n,) from their clocks ``t0_ns`` (n,)."""
         if self.config.fidelity == "mean" and not thrust:
+            numerical = np.zeros(sel.size, dtype=bool)
             for t in np.unique(t0_ns):
                 same = t0_ns == t
                 for d in np.unique(dt_s[same]):
                     part = same & (dt_s == d)
-                    self._propagate_group_mean(sel[part], float(d), int(t))
-            return
+                    if np.count_nonzero(part) >= MEAN_MIN_GROUP:
+                        self._propagate_group_mean(sel[part], float(d), int(t))
+                    else:
+                        numerical |= part
+            if not numerical.any():
+                return
+            sel, dt_s, t0_ns = sel[numerical], dt_s[numerical], t0_ns[numerical]
         f = self.fleet
         dyn = self._dynamics(thrust)
         y0, pars = self._initial_vector(sel, thrust)
