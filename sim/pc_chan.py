@@ -34,6 +34,21 @@ def _log_gammainc_lower(a, x):
     return out
 
 
+def _rician_log_far(u, v):
+    """log of the same isotropic disk integral written as the Rician (non-central chi-square, 2 dof)
+    integral ``int_0^u 1/2 exp(-(w+v)/2) I0(sqrt(v w)) dw``, for a miss so large in sigmas that the series'
+    peak cannot be located in double precision. The integrand grows towards the disk edge, so a
+    Gauss-Legendre rule on the last few e-folding lengths below ``u`` carries the whole integral."""
+    z_edge = np.sqrt(v * u)
+    slope = 0.5 * (np.sqrt(v / u) - 1.0) if z_edge > 1.0 else 0.0  # d ln f / dw at the edge
+    span = u if slope * u <= 40.0 else 40.0 / slope
+    x, w = np.polynomial.legendre.leggauss(64)
+    nodes = u - 0.5 * span * (x + 1.0)
+    z = np.sqrt(v * nodes)
+    log_f = -0.5 * (nodes + v) + z + np.log(special.i0e(z)) - np.log(2.0)
+    return special.logsumexp(log_f, b=0.5 * span * w)
+
+
 def _chan_log_one(u, v):
     """log sum_m Poisson(m; v/2) P(m+1, u/2), the isotropic disk integral (Chan 2008, ch. 5).
 
@@ -49,7 +64,12 @@ def _chan_log_one(u, v):
     while hi - lo > 64:
         grid = np.linspace(lo, hi, 65)
         i = int(np.argmax(log_terms(np.round(grid))))
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, 64)]
+        new_lo, new_hi = grid[max(i - 1, 0)], grid[min(i + 1, 64)]
+        if new_hi - new_lo >= hi - lo:  # float resolution of m reached (miss of ~1e8 sigmas or more)
+            break
+        lo, hi = new_lo, new_hi
+    if hi - lo > 64:
+        return _rician_log_far(u, v)
     m_star = np.arange(np.floor(lo), np.ceil(hi) + 1)
     m_star = m_star[np.argmax(log_terms(m_star))]
     width = 12 * np.sqrt(m_star + 1) + 60

@@ -252,6 +252,16 @@ def test_chan_is_exact_for_isotropic_covariance():
         assert float(c.log_pc) == pytest.approx(float(f.log_pc), abs=1e-9)
 
 
+def test_chan_answers_misses_beyond_double_precision_of_its_series():
+    """A miss of 1e20-1e28 sigmas: the series' peak cannot be located in double precision (this once
+    looped for ever); the Rician-integral form must answer, and equal Foster for an isotropic covariance."""
+    for d in (1e22, 1e26, 1e30):
+        f = pc_foster_2d([d, 0.0], np.eye(2) * 1e4, 20.0)
+        c = pc_chan_2d([0.0, d], np.eye(2) * 1e4, 20.0)
+        assert np.isfinite(float(c.log_pc)) and float(c.pc) == 0.0
+        assert float(c.log_pc) == pytest.approx(float(f.log_pc), rel=1e-12)
+
+
 def test_chan_agrees_with_foster_in_its_regime():
     """Chan's equal-area disk is good when R is small against the minor sigma (Chan 2008, ch. 5)."""
     plane = [c for c in CASES if c["group"] == "orekit_encounter_plane"]
