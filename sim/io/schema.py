@@ -85,7 +85,9 @@ FORCE_MODEL = Section("force_model", "Gravity, drag, atmosphere and the Earth co
     F("zonals_max_degree", "int", "Highest zonal harmonic J_n used (2: J2 only; needs j2).", 2, ge=2, le=6),
     F("drag", "bool", "Atmospheric drag on.", True),
     F("fidelity", "str", "Propagation: numerical (heyoka Taylor integration, the reference) or mean "
-      "(semi-analytic mean elements with J2 secular rates and averaged drag, for long sweeps).", "numerical",
+      "(semi-analytic mean elements with J2 secular rates and averaged drag, for long sweeps; groups of "
+      "fewer than 16 satellites on one clock, e.g. one catching up after its own burn, stay numerical).",
+      "numerical",
       choices=("numerical", "mean")),
     F("earth_shape", "str", "Altitude above a sphere of radius re_m or above the ellipsoid.", "sphere",
       choices=("sphere", "ellipsoid")),
