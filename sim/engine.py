@@ -3,7 +3,8 @@
 Events are handled in ``(t_ns, priority, seq)`` order (:mod:`sim.events`). Before a fleet-wide event
 (a sample, a policy check, a task) every satellite is advanced to its time in batch calls
 (:mod:`sim.propagation.numerical`); before an event that concerns one satellite (a burn) only that
-satellite is (each satellite keeps its own clock). Policies decide
+satellite is (each satellite keeps its own clock), together with every other satellite that has a
+burn before the next fleet-wide event, each to its own (:meth:`Simulation._advance_ahead`). Policies decide
 (:meth:`Simulation._on_policy_check`), the engine executes (impulses, finite burns, reentries,
 faults) and recorders observe (samples, manoeuvres, events). The engine never imports a policy's
 internals and never imports ``rerun``.
@@ -31,7 +32,9 @@ from sim.engine_burns import ManoeuvreExecution
 from sim.events import DetectorSettings, Event, EventQueue, Priority
 from sim.fleet import ACTIVE, Fleet, make_view
 from sim.manoeuvres import Plan, PlanError, validate_plan
+from sim.mean_elements import cartesian_to_mean
 from sim.propagation.fleet import ForceModel
+from sim.row_memo import RowMemo
 
 NS = 1_000_000_000
 #: Events that concern one satellite: only that satellite is propagated to the event time.
@@ -88,6 +91,9 @@ class Simulation(FleetAdvance, ManoeuvreExecution):
     seed : run seed; every satellite gets its own streams (execution, navigation, faults).
     plan_screen : optional ``screen(plan, view, sim) -> Plan`` hook called on every plan before it is
         committed (the collision check).
+    mean_elements : optional ``fn(states (n, 6)) -> (n, 6)`` giving the mean elements policies see;
+        default: :func:`sim.mean_elements.cartesian_to_mean` with the force model's Earth (the theory of
+        the mean-element fast path, whose conversions it then shares).
     tasks : periodic fleet-wide jobs (e.g. conjunction screening): objects with ``name``,
         ``interval_ns``, ``first_ns`` and ``run(sim, t_ns)`` (optionally ``get_state``/``set_state``). They
         run at fleet-synchronised times and may emit events, record rows and commit plans.
@@ -110,7 +116,9 @@ class Simulation(FleetAdvance, ManoeuvreExecution):
         self.rng_exec = [np.random.default_rng(c[0]) for c in streams]
         self.rng_nav = [np.random.default_rng(c[1]) for c in streams]
         self.rng_fault = [np.random.default_rng(c[2]) for c in streams]
-        self._mean = mean_elements
+        # mean elements of the view (default: the engine's own theory, shared with its mean fast path)
+        self._theory_mean = RowMemo(lambda st: cartesian_to_mean(st, force.earth), n)
+        self._view_mean = self._theory_mean if mean_elements is None else RowMemo(mean_elements, n)
         # density fit per satellite (refreshed when leaving its altitude span or its validity time)
         self.fit = {k: np.full(n, np.nan) for k in ("h_ref_m", "c0", "c1", "c2", "lo", "hi", "until_s")}
         self.fit["until_s"][:] = -np.inf
@@ -151,13 +159,17 @@ class Simulation(FleetAdvance, ManoeuvreExecution):
         end = self.config.duration_ns if until_ns is None else until_ns
         while len(self.queue) and self.queue.peek().t_ns <= end and not self.stop_requested:
             t_next = self.queue.peek().t_ns
-            for ev in self.queue.pop_due(t_next):
+            due = self.queue.pop_due(t_next)
+            for j, ev in enumerate(due):
                 sat = ev.data.get("sat_id") if ev.kind in SATELLITE_EVENTS else None
                 if sat is None:
                     if ev.kind not in CLOCKLESS_EVENTS:
                         self._advance_to(ev.t_ns)
                 else:
-                    self._advance_to(ev.t_ns, np.array([self.fleet.index[sat]]))
+                    k = self.fleet.index[sat]
+                    if self.t_sat_ns[k] < ev.t_ns and all(e.kind in SATELLITE_EVENTS for e in due[j + 1:]):
+                        self._advance_ahead(due[j:], end)
+                    self._advance_to(ev.t_ns, np.array([k]))
                 self.t_ns = max(self.t_ns, ev.t_ns)
                 getattr(self, "_on_" + ev.kind)(ev)
                 if ev.kind == "sample" and on_checkpoint is not None:
@@ -168,6 +180,31 @@ class Simulation(FleetAdvance, ManoeuvreExecution):
                     self.stop_requested = True
             if progress is not None:
                 progress(self)
+
+    def _advance_ahead(self, now: list[Event], end_ns: int) -> None:
+        """Bring the satellites of the satellite events due now (``now``: popped, not yet handled) and every
+        other satellite with an event before the next fleet-wide one to the time of its own next event,
+        in shared batches.
+
+        Until a fleet-wide event (sample, check, task, solar-activity change, fault) nothing reads or
+        changes a satellite but its own events, so advancing each one to its next event now gives the
+        state it would have had there; burns of many satellites then cost one batched propagation per
+        round instead of one call each. A satellite's next event is its earliest one, counting those due
+        now (already out of the queue).
+        """
+        stop = (end_ns + 1, -1, -1)
+        entries = self.queue.entries()
+        for t, prio, seq, e in entries:
+            if e.kind not in SATELLITE_EVENTS and (t, prio, seq) < stop:
+                stop = (t, prio, seq)
+        first: dict[str, int] = {}
+        for e in now:  # due now: before anything still queued
+            first.setdefault(e.data["sat_id"], e.t_ns)
+        for t, prio, seq, e in entries:
+            if e.kind in SATELLITE_EVENTS and (t, prio, seq) < stop and t < first.get(e.data["sat_id"], stop[0] + 1):
+                first[e.data["sat_id"]] = t
+        idx = np.fromiter((self.fleet.index[s] for s in first), dtype=np.int64, count=len(first))
+        self._advance_each(idx, np.fromiter(first.values(), dtype=np.int64, count=len(first)))
 
     # ------------------------------------------------------------------ status
     def _retire(self, k: int, status: int, t_ns: int, kind: str, message: str) -> None:
@@ -227,7 +264,7 @@ class Simulation(FleetAdvance, ManoeuvreExecution):
         mean = np.full((len(f), 6), np.nan)
         if np.any(active):
             osc[active] = cartesian_to_nonsingular(state[active], self.force.earth.mu_m3ps2)
-            mean[active] = self._mean(state[active]) if self._mean is not None else osc[active]
+            mean[active] = self._view_mean(np.flatnonzero(active), state[active])
         return state, osc, mean
 
     def view(self, nav_noise: bool = True):

@@ -44,25 +44,33 @@ class FleetAdvance:
         f = self.fleet
         if idx is None:
             idx = np.flatnonzero(f.status == ACTIVE)
-        idx = idx[(f.status[idx] == ACTIVE) & (self.t_sat_ns[idx] < t_ns)]
-        for thrust in (False, True):
-            g = idx[self.burning[idx] == thrust]
-            if g.size:
-                self._advance_group(g, t_ns)
+        self._advance_each(idx, np.full(idx.size, t_ns, dtype=np.int64))
         self.t_ns = max(self.t_ns, t_ns)
 
-    def _advance_group(self, g: np.ndarray, t_ns: int) -> None:
-        """Propagate satellites of one burn state from their own clocks to ``t_ns`` (steps limited per
-        satellite by the density fit's span and validity and by ``MAX_STEP_S``)."""
+    def _advance_each(self, idx: np.ndarray, t_ns: np.ndarray) -> None:
+        """Bring each satellite ``idx[j]`` to its own time ``t_ns[j]`` (in shared batches); the engine's
+        clock is left alone (the scheduler uses this to bring satellites to their next burns at once)."""
+        f = self.fleet
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        keep = (f.status[idx] == ACTIVE) & (self.t_sat_ns[idx] < t_ns)
+        idx, t_ns = idx[keep], t_ns[keep]
+        for thrust in (False, True):
+            sel = self.burning[idx] == thrust
+            if np.any(sel):
+                self._advance_group(idx[sel], t_ns[sel])
+
+    def _advance_group(self, g: np.ndarray, t_end: np.ndarray) -> None:
+        """Propagate satellites of one burn state from their own clocks to their times ``t_end`` (n,) (steps
+        limited per satellite by the density fit's span and validity and by ``MAX_STEP_S``)."""
         f = self.fleet
         thrust = bool(self.burning[g[0]])
         while g.size:
             t0 = self.t_sat_ns[g]
             lo, hi = altitude_span_m(f.state_eci[g], self.force.earth)
             self._refresh_fits(g, lo, hi, t0)
-            remaining = (t_ns - t0) / NS
+            remaining = (t_end - t0) / NS
             step = np.minimum(np.minimum(remaining, MAX_STEP_S), self._fit_limited_span_s(g, lo, t0))
-            t_stop = np.where(step >= remaining, t_ns, t0 + np.maximum(1, (step * NS).astype(np.int64)))
+            t_stop = np.where(step >= remaining, t_end, t0 + np.maximum(1, (step * NS).astype(np.int64)))
             dt_s = (t_stop - t0) / NS
             near = lo < self.config.reentry_floor_m + 2e3
             if np.any(~near):
@@ -70,7 +78,8 @@ class FleetAdvance:
             for j in np.flatnonzero(near):  # rare: one at a time, with dense output and root finding
                 self._propagate_watching_floor(g[j:j + 1], float(dt_s[j]), thrust, int(t0[j]))
             self.t_sat_ns[g] = np.where(f.status[g] == ACTIVE, t_stop, self.t_sat_ns[g])
-            g = g[(f.status[g] == ACTIVE) & (self.t_sat_ns[g] < t_ns)]
+            going = (f.status[g] == ACTIVE) & (self.t_sat_ns[g] < t_end)
+            g, t_end = g[going], t_end[going]
 
     def _dynamics(self, thrust: bool):
         return self.force.dynamics(thrust=thrust, drag_dv=True)
@@ -131,12 +140,12 @@ class FleetAdvance:
 
         The along-track drag impulse is taken as ``n |da| / 2`` (near-circular decay).
         """
-        from sim.mean_elements import cartesian_to_mean, mean_to_cartesian
+        from sim.mean_elements import mean_to_cartesian
         from sim.propagation.mean import propagate_mean
 
         f = self.fleet
         earth = self.force.earth
-        mean0 = cartesian_to_mean(f.state_eci[sel], earth)
+        mean0 = self._theory_mean(sel, f.state_eci[sel])
         ok0 = np.all(np.isfinite(mean0), axis=1)
         for k in sel[~ok0]:
             self._retire(k, FAILED, t0_ns, "numerical_failure", "mean elements undefined (e >= 0.1?); retired")
@@ -165,19 +174,23 @@ class FleetAdvance:
         t_s = np.broadcast_to(np.asarray(t_ns) / NS, idx.shape)
         stale = ((lo < self.fit["lo"][idx]) | (hi > self.fit["hi"][idx]) | (t_s >= self.fit["until_s"][idx])
                  | ~np.isfinite(self.fit["lo"][idx]))
-        k = idx[stale]
-        if k.size == 0:
-            return
+        k, t_k = idx[stale], t_s[stale]
         lo_k, hi_k = lo[stale] - 2 * FIT_MARGIN_M, hi[stale] + FIT_MARGIN_M
-        t_fit = float(np.min(t_s[stale]))  # satellites' clocks differ by less than a fit's validity
-        fit = self.force.atmosphere.local_fit(lo_k, hi_k, t_fit)
-        self.fit["h_ref_m"][k] = fit.h_ref_m
-        self.fit["c0"][k] = fit.c0
-        self.fit["c1"][k] = fit.c1_per_m
-        self.fit["c2"][k] = fit.c2_per_m2
-        self.fit["lo"][k] = np.maximum(fit.valid_lo_m, lo_k)
-        self.fit["hi"][k] = np.minimum(fit.valid_hi_m, hi_k)
-        self.fit["until_s"][k] = fit.t_valid_until_s
+        while k.size:
+            # one fit from the earliest clock; satellites whose clocks are already past its validity
+            # (clocks differ between fleet-wide events) get the next fit from theirs
+            t_fit = float(np.min(t_k))
+            fit = self.force.atmosphere.local_fit(lo_k, hi_k, t_fit)
+            done = (t_k < fit.t_valid_until_s) | (t_k <= t_fit)
+            kd = k[done]
+            self.fit["h_ref_m"][kd] = fit.h_ref_m[done]
+            self.fit["c0"][kd] = fit.c0[done]
+            self.fit["c1"][kd] = fit.c1_per_m[done]
+            self.fit["c2"][kd] = fit.c2_per_m2[done]
+            self.fit["lo"][kd] = np.maximum(fit.valid_lo_m, lo_k)[done]
+            self.fit["hi"][kd] = np.minimum(fit.valid_hi_m, hi_k)[done]
+            self.fit["until_s"][kd] = np.broadcast_to(fit.t_valid_until_s, done.shape)[done]
+            k, t_k, lo_k, hi_k = k[~done], t_k[~done], lo_k[~done], hi_k[~done]
 
     def _fit_limited_span_s(self, idx: np.ndarray, lo: np.ndarray, t_ns) -> np.ndarray:
         """Longest step (n,) before a satellite's fit expires or it decays out of its fit's span."""

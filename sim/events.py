@@ -81,6 +81,10 @@ class EventQueue:
     def __len__(self) -> int:
         return len(self._heap)
 
+    def entries(self) -> list[tuple[int, int, int, Event]]:
+        """The queued ``(t_ns, priority, seq, event)`` keys, in no particular order (for look-ahead)."""
+        return list(self._heap)
+
     def snapshot(self) -> list[dict]:
         """The queue as a JSON-able list in pop order (for checkpoints)."""
         return [e.to_dict() for *_k, e in sorted(self._heap)]

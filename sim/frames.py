@@ -10,6 +10,8 @@ Shapes: states ``(6,)`` or ``(n, 6)``; vectors ``(3,)`` or ``(n, 3)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -21,11 +23,30 @@ def rtn_basis(state: np.ndarray) -> np.ndarray:
     s = np.asarray(state, dtype=float)
     r = s[..., :3]
     v = s[..., 3:6]
-    rhat = r / np.linalg.norm(r, axis=-1, keepdims=True)
-    h = np.cross(r, v)
-    nhat = h / np.linalg.norm(h, axis=-1, keepdims=True)
-    that = np.cross(nhat, rhat)
+    rhat = r / np.sqrt(np.sum(r * r, axis=-1, keepdims=True))
+    h = _cross(r, v)
+    nhat = h / np.sqrt(np.sum(h * h, axis=-1, keepdims=True))
+    that = _cross(nhat, rhat)
     return np.stack([rhat, that, nhat], axis=-2)
+
+
+def _rtn_to_eci_one(w: list[float], s: list[float]) -> np.ndarray:
+    """:func:`rtn_to_eci` of one vector ``w`` (3,) for one state ``s`` (6,), in Python floats."""
+    x, y, z, vx, vy, vz = s[:6]
+    r = math.sqrt(x * x + y * y + z * z)
+    rh = (x / r, y / r, z / r)
+    hx, hy, hz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    h = math.sqrt(hx * hx + hy * hy + hz * hz)
+    nh = (hx / h, hy / h, hz / h)
+    th = (nh[1] * rh[2] - nh[2] * rh[1], nh[2] * rh[0] - nh[0] * rh[2], nh[0] * rh[1] - nh[1] * rh[0])
+    return np.array([w[0] * rh[i] + w[1] * th[i] + w[2] * nh[i] for i in range(3)])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (3,) (``np.cross`` costs ~50 us per call on single vectors)."""
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1], axis=-1)
 
 
 def eci_to_rtn(vec_eci: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -36,6 +57,8 @@ def eci_to_rtn(vec_eci: np.ndarray, state: np.ndarray) -> np.ndarray:
 
 def rtn_to_eci(vec_rtn: np.ndarray, state: np.ndarray) -> np.ndarray:
     """Inertial components of vectors given in the RTN frame of ``state``."""
+    if np.ndim(state) == 1 and np.ndim(vec_rtn) == 1:  # one vector (every executed impulse): scalar arithmetic
+        return _rtn_to_eci_one([float(x) for x in vec_rtn], [float(x) for x in state])
     basis = rtn_basis(state)
     return np.einsum("...ji,...j->...i", basis, np.asarray(vec_rtn, dtype=float))
 

@@ -53,7 +53,6 @@ def make_simulation(scenario, recorders=(), plan_screen=None):
     """Build the engine, fleet and policy of a scenario (no output written)."""
     from policies.base import PolicyContext, make_policy
     from sim.assemble import build_setup
-    from sim.mean_elements import cartesian_to_mean
 
     setup = build_setup(scenario)
     earth = setup.force.earth
@@ -72,7 +71,7 @@ def make_simulation(scenario, recorders=(), plan_screen=None):
 
         plan_screen, tasks = make_collision_hooks(scenario, setup, ctx)
     sim = Simulation(fleet, setup.force, policy, setup.engine, recorders=recorders, seed=scenario.seed,
-                     plan_screen=plan_screen, mean_elements=lambda st: cartesian_to_mean(st, earth), tasks=tasks)
+                     plan_screen=plan_screen, tasks=tasks)
     return sim, setup
 
 

@@ -302,3 +302,30 @@ def test_impulse_at_an_argument_of_latitude_fires_there():
     state = propagate_states(ForceModel(EARTH, None), s0, np.array([0.0, t_burn])).state_eci[0, -1]
     u = cartesian_to_nonsingular(state, EARTH.mu_m3ps2)[5]
     assert abs(np.angle(np.exp(1j * (u - target)))) < np.deg2rad(1e-3)
+
+
+def test_burns_due_at_one_instant_fire_where_each_satellite_is():
+    """Several satellites burning at the same nanosecond, then each again half an orbit later (a group
+    raise): every satellite, advanced in shared batches between burns, ends where it would alone."""
+    alts = [520.0, 540.0, 560.0]
+    t0 = 3 * 3600 * NS
+
+    def plan_for(ids, fleet):
+        rows = []
+        for k, sid in enumerate(ids):
+            half = int(np.pi / mean_motion_radps(EARTH.re_m + alts[k] * 1e3, EARTH.mu_m3ps2) * NS)
+            rows += [{"sat_id": sid, "t_ns": t0, "dv_t_mps": 2.0, "kind": "raise", "policy": "scripted"},
+                     {"sat_id": sid, "t_ns": t0 + half, "dv_t_mps": 2.0, "kind": "raise", "policy": "scripted"}]
+        return Plan(impulses=ImpulseTable.from_rows(rows))
+
+    fleet = make_fleet(alts)
+    together, _ = simulate(fleet, ScriptedPolicy(plan_for(fleet.ids, fleet)), 0.5, sample_s=86400.0)
+    for k in range(len(alts)):
+        one = make_fleet(alts)
+        alone = Fleet(ids=one.ids[k:k + 1], state_eci=one.state_eci[k:k + 1], mass_kg=one.mass_kg[k:k + 1],
+                      dry_mass_kg=one.dry_mass_kg[k:k + 1], cd_area_m2=one.cd_area_m2[k:k + 1],
+                      isp_s=one.isp_s[k:k + 1], thrust_n=one.thrust_n[k:k + 1], group=one.group[k:k + 1],
+                      slot=one.slot[k:k + 1], nominal_mean=one.nominal_mean[k:k + 1])
+        rows = [r for r in plan_for(one.ids, one).impulses.rows() if r["sat_id"] == one.ids[k]]
+        sim1, _ = simulate(alone, ScriptedPolicy(Plan(impulses=ImpulseTable.from_rows(rows))), 0.5, sample_s=86400.0)
+        np.testing.assert_allclose(together.fleet.state_eci[k, :3], sim1.fleet.state_eci[0, :3], rtol=0, atol=ONE_MS)
