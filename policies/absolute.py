@@ -32,6 +32,7 @@ import numpy as np
 from policies.base import Param, PolicyBase
 from policies.keeping import (
     Grid,
+    along_track_drift,
     deviation_state,
     drag_along_track_mps2,
     free_drift,
@@ -232,22 +233,24 @@ class AbsolutePolicy(PolicyBase):
             self._planners[key] = (grid, planner)
         return self._planners[key]
 
-    def _cycle_horizon(self, along_at_window_m: float, drag_t_mps2: float, fallback_s: float) -> float:
-        """Longest time one correction can keep the along-track deviation in the box (model time).
+    def _cycle_horizon(self, along_at_window_m: np.ndarray, drag_t_mps2: np.ndarray, fallback_s: float) -> np.ndarray:
+        """Longest time (n,) one correction can keep the along-track deviation in the box (model time).
 
         With constant decay the deviation is a parabola of curvature ``3 |T|`` (T the along-track drag
         acceleration): starting at ``lambda_w``, the best burn puts the vertex on the back edge ``-W``
         and the next forward exit comes ``sqrt(2 (lambda_w + W) / (3|T|)) + sqrt(4 W / (3|T|))`` later
         (for ``lambda_w = W`` this is the parabolic cycle). The plan's horizon is that times
-        ``horizon_factor``: the minimum-fuel plan over it then spends the whole box.
+        ``horizon_factor``: the minimum-fuel plan over it then spends the whole box. Without drag it is
+        ``fallback_s``.
         """
         w = self.SAFETY * self.config.along_track_box_m  # the box the plan aims at
-        curv = 3.0 * abs(drag_t_mps2)
-        if curv <= 0:
-            return fallback_s
+        drag = np.asarray(drag_t_mps2, dtype=float)
+        curv = 3.0 * np.abs(drag)
         # a push (T > 0: less drag than the configuration) mirrors the parabola: exit at the back edge
-        lam_w = float(np.clip(along_at_window_m if drag_t_mps2 < 0 else -along_at_window_m, -w, w))
-        return self.config.horizon_factor * (np.sqrt(2 * (lam_w + w) / curv) + np.sqrt(4 * w / curv))
+        lam_w = np.clip(np.where(drag < 0, along_at_window_m, -np.asarray(along_at_window_m)), -w, w)
+        with np.errstate(divide="ignore"):
+            cycle = np.sqrt(2 * (lam_w + w) / curv) + np.sqrt(4 * w / curv)
+        return np.where(curv > 0, self.config.horizon_factor * cycle, fallback_s)
 
     # ------------------------------------------------------------------ planning
     def check(self, view: FleetView) -> Plan:
@@ -258,11 +261,12 @@ class AbsolutePolicy(PolicyBase):
         mean = view.mean_ns[active]
         ok = np.all(np.isfinite(mean), axis=1) & np.all(np.isfinite(ref), axis=1)
         active, ref, mean = active[ok], ref[ok], mean[ok]
-        groups: dict[tuple, list[int]] = {}
-        for j in range(len(active)):
-            groups.setdefault((round(ref[j, 0], 0), round(ref[j, 3], 6)), []).append(j)
+        # shells of one reference radius and inclination share a planner (in order of first appearance)
+        keys = np.stack([np.round(ref[:, 0], 0), np.round(ref[:, 3], 6)], axis=1)
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         rows = []
-        for members in groups.values():
+        for g in np.argsort(first):
+            members = np.flatnonzero(inverse.ravel() == g)
             rows += self._plan_group(view, active[members], ref[members], mean[members])
         return Plan(impulses=ImpulseTable.from_rows(rows))
 
@@ -297,13 +301,13 @@ class AbsolutePolicy(PolicyBase):
         # 1) who would leave a box before the next check (+ lead)? probe every quarter orbit
         lookahead = self.context.check_interval_s + (c.lead_orbits + 2) * period
         n_probe = int(np.ceil(4 * lookahead / period)) + 1
-        t_probe = np.broadcast_to(0.25 * period * np.arange(n_probe)[None, :], (len(idx), n_probe))
-        probe = free_drift(a0, mu, i0, t_probe, x_now, drag_t, d_udot, d_raandot, u_now, **plane)[..., outs]
+        t_probe = 0.25 * period * np.arange(n_probe)  # shared by the shell's satellites
+        probe = self._drift(outs, a0, mu, i0, t_probe, x_now, drag_t, d_udot, d_raandot, u_now, plane)
         outside = np.any(np.abs(probe) > self.SAFETY * half, axis=2)  # act before the aimed-at box is left
         if c.ground_track_tube_m is not None:
             outside |= np.abs(self._tube(probe, a0, i0, lam0, earth)) > self.SAFETY * c.ground_track_tube_m
         first = np.argmax(outside, axis=1)
-        first_exit = np.where(outside.any(axis=1), t_probe[np.arange(len(idx)), first] * to_real, np.inf)
+        first_exit = np.where(outside.any(axis=1), t_probe[first] * to_real, np.inf)
         due = np.flatnonzero(first_exit <= lookahead)
         if due.size == 0:
             return []
@@ -316,29 +320,32 @@ class AbsolutePolicy(PolicyBase):
         tc = grid.check_times_s
         start = np.maximum(first_exit[due] / to_real[due] - (c.lead_orbits + 1.0) * period, 60.0 / to_real[due])
         leads = node[due] + np.ceil(np.maximum(start - node[due], 0.0) / period) * period  # windows open at a node
-        frees = free_drift(a0, mu, i0, leads[:, None] + tc[None, :], x_now[due], drag_t[due], d_udot[due],
-                           d_raandot[due], u_now[due], **{k: v[due] for k, v in plane.items()})[..., outs]
+        frees = self._drift(outs, a0, mu, i0, leads[:, None] + tc[None, :], x_now[due], drag_t[due], d_udot[due],
+                            d_raandot[due], u_now[due], {k: v[due] for k, v in plane.items()})
+        horizons = self._cycle_horizon(frees[:, 0, 0], drag_t[due], tc[-1])
+        bounds = np.broadcast_to(half, (due.size, tc.size, half.size)).copy()
+        if c.ground_track_tube_m is not None:
+            frees = np.concatenate([frees, self._tube(frees, a0, i0, lam0, earth)[..., None]], axis=2)
+            bounds = np.concatenate([bounds, np.full((due.size, tc.size, 1), c.ground_track_tube_m)], axis=2)
+        bounds[tc[None, :] > horizons[:, None]] = np.inf
+        # aim at SAFETY x box, except over the first two orbits: there the deviation the satellite already has
+        # cannot be undone at once, so it may stay where it is (but not grow) up to the box itself
+        early = tc <= 2 * period
+        now_dev = np.abs(frees[:, 0]) / np.where(np.isfinite(bounds[:, 0]), bounds[:, 0], np.inf)  # fraction of box
+        relief = np.clip(now_dev, self.SAFETY, 1.0) / self.SAFETY
+        bounds[:, early] = bounds[:, early] * relief[:, None, :]
+        allowed = None
+        if c.no_burn_in_eclipse:
+            allowed = np.stack([self._allowed_slots(view, int(idx[j]), leads[jj] * to_real[j], grid, to_real[j])
+                                for jj, j in enumerate(due)])
+        plans = planner.solve_many(frees, -self.SAFETY * bounds, self.SAFETY * bounds, c.max_dv_per_burn_mps, allowed)
         rows: list[dict] = []
         for jj, j in enumerate(due):
             k = int(idx[j])
             lead = float(leads[jj])
-            free = frees[jj]
-            horizon = self._cycle_horizon(free[0, 0], drag_t[j], tc[-1])
-            bound = np.broadcast_to(half, (tc.size, half.size)).copy()
-            if c.ground_track_tube_m is not None:
-                free = np.concatenate([free, self._tube(free, a0, i0, lam0, earth)[:, None]], axis=1)
-                bound = np.concatenate([bound, np.full((tc.size, 1), c.ground_track_tube_m)], axis=1)
-            bound[tc > horizon] = np.inf
-            # aim at SAFETY x box, except over the first two orbits: there the deviation the satellite already has
-            # cannot be undone at once, so it may stay where it is (but not grow) up to the box itself
-            early = tc <= 2 * period
-            now_dev = np.abs(free[0]) / np.where(np.isfinite(bound[0]), bound[0], np.inf)  # fraction of box
-            relief = np.clip(now_dev, self.SAFETY, 1.0) / self.SAFETY
-            bound[early] = bound[early] * relief
+            free, bound, horizon, plan = frees[jj], bounds[jj], horizons[jj], plans[jj]
             t_w_ns = view.t_ns + int(round(lead * to_real[j] * NS))
-            allowed = self._allowed_slots(view, k, lead * to_real[j], grid, to_real[j])
-            plan = planner.solve(free, -self.SAFETY * bound, self.SAFETY * bound, c.max_dv_per_burn_mps, allowed,
-                                 validate=False)
+            slots_ok = None if allowed is None else allowed[jj]
             outside_now = bool(np.any(np.abs(free[0]) > bound[0]))
             for attempt in range(5):
                 if plan.ok:
@@ -349,8 +356,8 @@ class AbsolutePolicy(PolicyBase):
                     bound[tc <= (4 ** (attempt - 1)) * period] = np.inf
                 else:
                     break
-                plan = planner.solve(free, -self.SAFETY * bound, self.SAFETY * bound, c.max_dv_per_burn_mps, allowed,
-                                 validate=False)
+                plan = planner.solve(free, -self.SAFETY * bound, self.SAFETY * bound, c.max_dv_per_burn_mps, slots_ok,
+                                     validate=False)
             self.n_plans += 1
             if plan.ok:
                 new = self._rows_from_plan(view.ids[k], plan.dv_mps, grid, t_w_ns, to_real[j])
@@ -366,6 +373,14 @@ class AbsolutePolicy(PolicyBase):
                 self._busy_until_ns[k] = max(r["t_ns"] for r in new) + int(spacing * NS)
             rows += new
         return rows
+
+    @staticmethod
+    def _drift(outs: list[int], a0, mu, i0, t, x_now, drag_t, d_udot, d_raandot, u_now, plane: dict) -> np.ndarray:
+        """Free drift (n, m, len(outs)) of the constrained outputs; the along-track output alone in closed form."""
+        if outs == [0]:
+            return along_track_drift(a0, mu, i0, t, x_now, drag_t, d_udot, d_raandot, plane.get("d_idot"),
+                                     plane.get("phase_per_i"))[..., None]
+        return free_drift(a0, mu, i0, t, x_now, drag_t, d_udot, d_raandot, u_now, **plane)[..., outs]
 
     def plane_drag_rates(self, view: FleetView, idx: np.ndarray, mean: np.ndarray):
         """``(di/dt, draan/dt)`` (n,) the rotating atmosphere gives the satellites' planes (relative keeping:

@@ -167,7 +167,8 @@ def free_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s: np.nd
                phase_per_i: np.ndarray | None = None) -> np.ndarray:
     """Tracked outputs (n, m, 6) at check times without burns, from deviation states ``x_now`` (n, 6).
 
-    ``t_checks_s`` (n, m) are model times from now, one row per satellite; ``u_ref_now`` (n,) the
+    ``t_checks_s`` (n, m) are model times from now, one row per satellite (or (m,) shared by all);
+    ``u_ref_now`` (n,) the
     reference's argument of latitude now (it advances at ``lambda0`` in model time). The free motion is
     Baranov's transition plus the responses to the constant along-track drag and to the secular J2
     rate differences; with ``d_idot`` (n,) — the inclination rate the rotating atmosphere's cross-wind
@@ -175,7 +176,8 @@ def free_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s: np.nd
     and ``1/2 (d phase_dot/d i) d_idot t^2`` on the phase (``raan_per_i``, ``phase_per_i``) are added.
     """
     dt = np.asarray(t_checks_s, dtype=float)
-    x = propagate_free(r0_m, mu_m3ps2, x_now, dt)
+    x = propagate_free(r0_m, mu_m3ps2, x_now, dt)  # shared (m,) times: one transition matrix per time
+    dt = np.broadcast_to(dt, (len(x_now), dt.shape[-1]))
     acc = np.zeros((len(x_now), 3))
     acc[:, 1] = drag_t_mps2
     x = x + constant_acceleration_response(r0_m, mu_m3ps2, acc, dt)
@@ -192,6 +194,37 @@ def free_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s: np.nd
                                                    latitude="mean")
     lam0 = np.sqrt(mu_m3ps2 / r0_m**3)
     return tracked_from_state(x, r0_m, mu_m3ps2, i_ref_rad, u_ref_now[:, None] + lam0 * dt)
+
+
+def along_track_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s: np.ndarray, x_now: np.ndarray,
+                      drag_t_mps2: np.ndarray, d_udot: np.ndarray, d_raandot: np.ndarray,
+                      d_idot: np.ndarray | None = None, phase_per_i: np.ndarray | None = None) -> np.ndarray:
+    """The along-track output (n, m) of :func:`free_drift` alone, in closed form.
+
+    The along-track output ``r0 (d alpha + cos i d raan)`` of a cylindrical state is
+    ``r0 (du - 2 dvr / V0)`` whatever the reference's phase (the equation-of-the-centre term
+    ``2 (ex sin u - ey cos u)`` is ``2 dvr / V0``), so each part of the free motion gives it without the
+    phase: the transition's rows of ``du`` and ``dvr`` (eq. 1-9) acting on ``x_now``; the constant
+    along-track drag ``-(3/2) T t^2`` (its periodic terms cancel, eq. 1-8); the secular J2 rate
+    differences ``r0 (d_udot + cos i d_raandot) t``; and with ``d_idot`` the phase drift of the
+    turning plane ``r0 phase_per_i d_idot t^2 / 2``. ``t_checks_s`` as in :func:`free_drift`.
+    """
+    from sim.linear import state_transition_matrix
+
+    dt = np.asarray(t_checks_s, dtype=float)
+    v0 = np.sqrt(mu_m3ps2 / r0_m)
+    if dt.ndim == 1:
+        phi = state_transition_matrix(r0_m, mu_m3ps2, dt)  # (m, 6, 6)
+        out = x_now @ (r0_m * (phi[:, 3, :] - 2.0 * phi[:, 1, :] / v0)).T  # (n, m)
+    else:
+        phi = state_transition_matrix(r0_m, mu_m3ps2, dt)  # (n, m, 6, 6)
+        out = np.einsum("nmj,nj->nm", r0_m * (phi[..., 3, :] - 2.0 * phi[..., 1, :] / v0), x_now)
+    dt = np.broadcast_to(dt, out.shape)
+    out = out - 1.5 * drag_t_mps2[:, None] * dt * dt
+    out = out + r0_m * (d_udot + np.cos(i_ref_rad) * d_raandot)[:, None] * dt
+    if d_idot is not None:
+        out = out + 0.5 * r0_m * (phase_per_i * d_idot)[:, None] * dt * dt
+    return out
 
 
 def parabolic_cycle_s(box_half_width_m: float, n_radps, a_dot_mps) -> np.ndarray:

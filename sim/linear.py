@@ -140,6 +140,11 @@ def propagate_free(r0_m, mu_m3ps2: float, state, dt_s) -> np.ndarray:
         raise ValueError(f"state: expected shape (6,) or (n, 6), got {x.shape}")
     dt = _times(dt_s, "dt_s")
     x2 = np.atleast_2d(x)
+    if r0.ndim == 0 and dt.ndim <= 1:  # one reference and shared times: one transition matrix per time
+        phi = state_transition_matrix(float(r0), mu_m3ps2, np.atleast_1d(dt))  # (m, 6, 6)
+        out = np.moveaxis(phi @ x2.T, -1, 0)  # (n, m, 6)
+        out = out[:, 0] if dt.ndim == 0 else out
+        return out[0] if x.ndim == 1 else out
     r0b, v0b, lamb = (np.broadcast_to(v, (x2.shape[0],)) for v in (r0, v0, lam))
     d = _scales(r0b, v0b)  # (n, 6)
     dt2 = dt if dt.ndim == 2 else np.atleast_1d(dt)[None, :]  # (n, m) per-state times, or shared (m,)

@@ -250,3 +250,43 @@ def test_receding_horizon_updates_only_vectors():
 
 def _grids(revs):
     return candidate_slots(0.0, revs * PERIOD, PERIOD / 4)[0], np.linspace(0.0, revs * PERIOD, 20 * revs + 1)
+
+
+def test_solve_many_equals_solves_in_turn():
+    """A batch is the same as the same problems solved one after the other (statuses, plans)."""
+    g, free, lower, upper, dv_max = random_feasible_problem(7)
+    rng = np.random.default_rng(7)
+    frees = free[None] + rng.normal(size=(4, *free.shape)) * 5.0
+    dmax = np.array([dv_max, dv_max, 1e-5, dv_max])  # the third cannot reach its box
+    batch = L1ImpulsePlanner(g).solve_many(frees, lower, upper, dmax[:, None, None])
+    one = L1ImpulsePlanner(g)
+    for plan, f, d in zip(batch, frees, dmax, strict=True):
+        alone = one.solve(f, lower, upper, d)
+        assert (plan.ok, plan.status) == (alone.ok, alone.status)
+        if plan.ok:
+            np.testing.assert_allclose(plan.dv_mps, alone.dv_mps, atol=1e-9)
+    assert [p.ok for p in batch] == [True, True, False, True]
+    with pytest.raises(ValueError, match="free_drift"):
+        one.solve_many(free, lower, upper, dv_max)  # (m, n_out): not a batch
+
+
+def test_single_binding_row_plans_start_at_their_optimum():
+    """The usual keeping plan (one box row binds, one impulse) is guessed exactly: OSQP stops at its first
+    termination check, and the plan is the LP optimum."""
+    from policies.keeping import Grid
+
+    grid = Grid(r0_m=R0, mu_m3ps2=MU, i_ref_rad=0.9, period_s=PERIOD, slots_per_orbit=2, window_orbits=1,
+                max_orbits=64)
+    g = grid.response(("t",), (0,))
+    tc = grid.check_times_s
+    box = 5000.0
+    planner = L1ImpulsePlanner(g, regularisation=1e-3, slot_weights=np.array([1.0, 1.01]))
+    for drag in (-2e-7, -5e-7, -1e-6):  # along-track drag accelerations, m/s^2
+        free = (0.9 * box - 1.5 * drag * tc**2)[:, None]  # near the front edge, drifting forward
+        horizon = np.sqrt(2 * 1.9 * box / (3 * abs(drag))) + np.sqrt(4 * box / (3 * abs(drag)))
+        upper = np.where(tc[:, None] <= horizon, box, np.inf)
+        plan = planner.solve(free, -upper, upper, 2.0)
+        lp = lp_optimum(g, free, -upper, upper, 2.0)
+        assert plan.ok and plan.qp.iterations <= QPSettings().check_termination, plan.message
+        assert plan.total_dv_mps == pytest.approx(lp.fun, rel=L1_REL_TOL)
+        assert np.count_nonzero(np.abs(plan.dv_mps) > 1e-9) == 1
