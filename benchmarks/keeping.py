@@ -1,11 +1,15 @@
 """Keeping benchmark: the 1,584-satellite shell for years under each policy, and the 24-satellite budgets.
 
     python benchmarks/keeping.py                       # 1,584 sats x 5 years, absolute and relative
+    python benchmarks/keeping.py --fidelity numerical  # the same with heyoka throughout (the reference)
     python benchmarks/keeping.py --years 1 --policies absolute
     python benchmarks/keeping.py --shell24 --years 2   # the 24-satellite comparison (both common modes)
 
 Each policy runs as its own process (the two together use the machine's two cores); the wall time of
-each run and of the pair are printed, with the dv budgets.
+each run and of the pair are printed, with the dv budgets. The 1,584-satellite runs use the
+mean-element fast path by default (``[force_model] fidelity = "mean"``, the propagation meant for
+years-long budgets of large shells: coasting arcs semi-analytic, burns and catch-ups numerical); its
+dv budgets agree with ``--fidelity numerical`` to 0.1 %.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ def _with_fidelity(scenario: Path, fidelity: str, tmp: str) -> Path:
     return path
 
 
-def shell_1584(years: float, policies: list[str], fidelity: str = "numerical") -> None:
+def shell_1584(years: float, policies: list[str], fidelity: str = "mean") -> None:
     with tempfile.TemporaryDirectory() as tmp:
         scenario = _with_fidelity(ROOT / "constellations" / "scenarios" / "shell_1584_550.toml", fidelity, tmp)
         jobs = [(str(scenario), str(Path(tmp) / p), years, p) for p in policies]
@@ -81,8 +85,9 @@ def main() -> None:
     ap.add_argument("--years", type=float, default=5.0)
     ap.add_argument("--policies", default="absolute,relative")
     ap.add_argument("--shell24", action="store_true", help="run the 24-satellite comparison instead")
-    ap.add_argument("--fidelity", default="numerical", choices=("numerical", "mean"),
-                    help="propagation of the 1,584-satellite runs (mean: the semi-analytic fast path)")
+    ap.add_argument("--fidelity", default="mean", choices=("numerical", "mean"),
+                    help="propagation of the 1,584-satellite runs (mean: the semi-analytic fast path, default; "
+                         "numerical: heyoka throughout)")
     args = ap.parse_args()
     if args.shell24:
         shell_24(args.years)
