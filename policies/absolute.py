@@ -69,6 +69,21 @@ class AbsoluteConfig:
     max_dv_per_burn_mps: float
     min_burn_spacing_s: float
     no_burn_in_eclipse: bool
+    burn_mask_stations_rad: tuple[tuple[float, float, float], ...] | None
+
+    def __post_init__(self) -> None:
+        _check_stations(self.burn_mask_stations_rad)
+
+
+def _check_stations(stations) -> None:
+    """Latitude in [-90, 90] deg and elevation mask in [0, 90) deg of each masked station."""
+    from sim.errors import ConfigError
+
+    for row in stations or ():
+        lat, _lon, mask = np.rad2deg(row)
+        if not -90.0 <= lat <= 90.0 or not 0.0 <= mask < 90.0:
+            raise ConfigError("burn_mask_stations_deg", "each station is [latitude in [-90, 90], longitude, "
+                              f"minimum elevation in [0, 90)] deg, got {[round(float(v), 6) for v in np.rad2deg(row)]}")
 
 
 def reference_mean(nominal: np.ndarray, t_s: float, earth) -> np.ndarray:
@@ -121,6 +136,9 @@ class AbsolutePolicy(PolicyBase):
         Param("max_dv_per_burn_mps", 2.0, "largest impulse per slot and component, m/s", lo=0.0, lo_open=True),
         Param("min_burn_spacing_s", 0.0, "minimum time from a plan's last burn to the next plan, s", lo=0.0),
         Param("no_burn_in_eclipse", False, "forbid slots in the Earth's shadow", kind="bool"),
+        Param("burn_mask_stations_deg", None, "ground stations [latitude, longitude, minimum elevation] (geodetic, "
+              "deg) over which no burn is allowed (a contact mask; give the plans more slots with window_orbits)",
+              kind="float_rows", length=3, lo=-180.0, hi=360.0),
     )
 
     def __init__(self, config: AbsoluteConfig, context) -> None:
@@ -335,7 +353,7 @@ class AbsolutePolicy(PolicyBase):
         relief = np.clip(now_dev, self.SAFETY, 1.0) / self.SAFETY
         bounds[:, early] = bounds[:, early] * relief[:, None, :]
         allowed = None
-        if c.no_burn_in_eclipse:
+        if c.no_burn_in_eclipse or c.burn_mask_stations_rad:
             allowed = np.stack([self._allowed_slots(view, int(idx[j]), leads[jj] * to_real[j], grid, to_real[j])
                                 for jj, j in enumerate(due)])
         plans = planner.solve_many(frees, -self.SAFETY * bounds, self.SAFETY * bounds, c.max_dv_per_burn_mps, allowed)
@@ -399,13 +417,24 @@ class AbsolutePolicy(PolicyBase):
         return drag_along_track_mps2(mean, ballistic, self.context.atmosphere, view.earth, view.t_s)
 
     def _allowed_slots(self, view: FleetView, k: int, lead_s: float, grid: Grid, to_real: float):
-        """Slots outside the Earth's shadow (cylindrical shadow, low-precision Sun), if configured."""
-        if not self.config.no_burn_in_eclipse:
+        """Slots outside the Earth's shadow (cylindrical shadow, low-precision Sun) and not over a masked
+        ground station (the satellite's place on its mean orbit at the slot's phase), as configured."""
+        c = self.config
+        if not (c.no_burn_in_eclipse or c.burn_mask_stations_rad):
             return None
-        from sim.shadow import in_earth_shadow
-
         t = view.t_s + lead_s + grid.slot_times_s * to_real
-        return ~in_earth_shadow(view.epoch, t, view.mean_ns[k], view.earth, grid.slot_u_rad)
+        allowed = np.ones(t.size, dtype=bool)
+        if c.no_burn_in_eclipse:
+            from sim.shadow import in_earth_shadow
+
+            allowed &= ~in_earth_shadow(view.epoch, t, view.mean_ns[k], view.earth, grid.slot_u_rad)
+        if c.burn_mask_stations_rad:
+            from sim.elements import mean_circular_position_eci
+            from sim.stations import over_stations
+
+            r = mean_circular_position_eci(view.mean_ns[k], grid.slot_u_rad)
+            allowed &= ~over_stations(r, view.epoch, t, np.array(c.burn_mask_stations_rad), view.earth)
+        return allowed
 
     def _rows_from_plan(self, sat_id: str, dv: np.ndarray, grid: Grid, t_w_ns: int, to_real: float) -> list[dict]:
         """Impulse rows of a plan; slots below 0.1 % of the plan's largest impulse (ADMM residue) are dropped."""

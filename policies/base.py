@@ -54,7 +54,8 @@ _UNIT_TO_SI = {"km": ("m", 1e3), "m": ("m", 1.0), "deg": ("rad", math.pi / 180.0
 class Param:
     """One config key as users write it (``key`` with its unit suffix), converted to SI on input.
 
-    ``kind`` is ``"float" | "int" | "bool" | "str" | "floats"``; ``lo``/``hi`` bounds are in the key's unit;
+    ``kind`` is ``"float" | "int" | "bool" | "str" | "floats"`` (a list; ``length`` numbers if set) or
+    ``"float_rows"`` (a list of lists of ``length`` numbers each); ``lo``/``hi`` bounds are in the key's unit;
     ``choices`` restricts strings. ``field`` is the SI attribute name (defaults to the key with the SI suffix).
     """
 
@@ -97,6 +98,11 @@ def _convert(p: Param, value: Any) -> Any:
         if p.choices and value not in p.choices:
             raise ConfigError(p.key, f"must be one of {', '.join(map(repr, p.choices))}, got {value!r}")
         return value
+    if p.kind == "float_rows":
+        if not isinstance(value, list | tuple) or not value:
+            raise ConfigError(p.key, f"expected a list of [{p.length} numbers] rows{label}, got {value!r}")
+        one = dataclasses.replace(p, kind="floats")
+        return tuple(_convert(one, row) for row in value)
     if p.kind == "floats":
         if not isinstance(value, list | tuple) or any(isinstance(v, bool) or not isinstance(v, int | float)
                                                       for v in value):

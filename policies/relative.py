@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.absolute import AbsolutePolicy, reference_mean, wrap
+from policies.absolute import AbsolutePolicy, _check_stations, reference_mean, wrap
 from policies.base import Param
 from policies.keeping import drag_along_track_mps2
 from sim.fleet import FleetView
@@ -50,6 +50,10 @@ class RelativeConfig:
     max_dv_per_burn_mps: float
     min_burn_spacing_s: float
     no_burn_in_eclipse: bool
+    burn_mask_stations_rad: tuple[tuple[float, float, float], ...] | None
+
+    def __post_init__(self) -> None:
+        _check_stations(self.burn_mask_stations_rad)
 
     # the names the shared planner reads
     @property

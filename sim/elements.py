@@ -105,6 +105,17 @@ def mean_to_true_latitude(alpha_rad, ex, ey):
     return argp + true_from_mean(np.asarray(alpha_rad) - argp, e)
 
 
+def mean_circular_position_eci(mean_ns: np.ndarray, alpha_rad) -> np.ndarray:
+    """Positions (k, 3) on the circle of radius ``a`` in the mean plane of ``mean_ns`` (6,) at mean arguments
+    of latitude ``alpha_rad`` (k,) (taken to true ones with the mean e-vector): where a satellite will be,
+    to the kilometre, for burn windows (shadow, station masks)."""
+    a, ex, ey, inc, raan = np.asarray(mean_ns, dtype=float)[:5]
+    u = mean_to_true_latitude(np.asarray(alpha_rad, dtype=float), ex, ey)
+    c_o, s_o, c_i, s_i = np.cos(raan), np.sin(raan), np.cos(inc), np.sin(inc)
+    cu, su = np.cos(u), np.sin(u)
+    return a * np.stack([c_o * cu - s_o * su * c_i, s_o * cu + c_o * su * c_i, su * s_i], axis=-1)
+
+
 def _plane_axes(i, raan, u):
     """Unit radial and along-track (in-plane, 90 deg ahead) vectors for argument of latitude u."""
     cO, sO = np.cos(raan), np.sin(raan)

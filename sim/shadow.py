@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.elements import mean_to_true_latitude
+from sim.elements import mean_circular_position_eci
 from sim.time import julian_date_utc
 
 
@@ -27,11 +27,7 @@ def sun_direction_eci(epoch: np.datetime64, t_s) -> np.ndarray:
 def in_earth_shadow(epoch: np.datetime64, t_s, mean_ns: np.ndarray, earth, alpha_rad) -> np.ndarray:
     """Whether a satellite with mean elements ``mean_ns`` (6,) is in the cylindrical shadow at times ``t_s``
     (k,) when its mean argument of latitude is ``alpha_rad`` (k,) (position on the mean circular orbit)."""
-    a, ex, ey, inc, raan = mean_ns[:5]
-    u = mean_to_true_latitude(np.asarray(alpha_rad, dtype=float), ex, ey)
-    cO, sO, ci, si = np.cos(raan), np.sin(raan), np.cos(inc), np.sin(inc)
-    cu, su = np.cos(u), np.sin(u)
-    r = a * np.stack([cO * cu - sO * su * ci, sO * cu + cO * su * ci, su * si], axis=-1)
+    r = mean_circular_position_eci(mean_ns, alpha_rad)
     s = sun_direction_eci(epoch, t_s)
     along = np.einsum("...i,...i->...", r, s)
     perp = np.linalg.norm(r - along[..., None] * s, axis=-1)
