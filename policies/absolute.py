@@ -20,7 +20,8 @@ predicted exit, subject to every box at every check over the longest horizon one
 parabolic one and the cost the drag make-up.
 
 If the plan is infeasible or does not converge, the policy falls back to a logged safe action: a
-tangential pair that restores the mean semi-major axis to the reference (the deadband action).
+tangential pair that restores the mean semi-major axis to the reference (the deadband action), at the
+first pair of slots the burn windows allow (:mod:`policies.burn_windows`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from policies.base import Param, PolicyBase
+from policies.burn_windows import allowed_slots, check_stations, first_allowed_pair, windows_configured
 from policies.keeping import (
     Grid,
     along_track_drift,
@@ -72,18 +74,7 @@ class AbsoluteConfig:
     burn_mask_stations_rad: tuple[tuple[float, float, float], ...] | None
 
     def __post_init__(self) -> None:
-        _check_stations(self.burn_mask_stations_rad)
-
-
-def _check_stations(stations) -> None:
-    """Latitude in [-90, 90] deg and elevation mask in [0, 90) deg of each masked station."""
-    from sim.errors import ConfigError
-
-    for row in stations or ():
-        lat, _lon, mask = np.rad2deg(row)
-        if not -90.0 <= lat <= 90.0 or not 0.0 <= mask < 90.0:
-            raise ConfigError("burn_mask_stations_deg", "each station is [latitude in [-90, 90], longitude, "
-                              f"minimum elevation in [0, 90)] deg, got {[round(float(v), 6) for v in np.rad2deg(row)]}")
+        check_stations(self.burn_mask_stations_rad)
 
 
 def reference_mean(nominal: np.ndarray, t_s: float, earth) -> np.ndarray:
@@ -353,7 +344,7 @@ class AbsolutePolicy(PolicyBase):
         relief = np.clip(now_dev, self.SAFETY, 1.0) / self.SAFETY
         bounds[:, early] = bounds[:, early] * relief[:, None, :]
         allowed = None
-        if c.no_burn_in_eclipse or c.burn_mask_stations_rad:
+        if windows_configured(c):
             allowed = np.stack([self._allowed_slots(view, int(idx[j]), leads[jj] * to_real[j], grid, to_real[j])
                                 for jj, j in enumerate(due)])
         plans = planner.solve_many(frees, -self.SAFETY * bounds, self.SAFETY * bounds, c.max_dv_per_burn_mps, allowed)
@@ -384,8 +375,9 @@ class AbsolutePolicy(PolicyBase):
                 self._events.append(("plan_fallback", f"{self.name}: OSQP {plan.status}: {plan.message}; "
                                                       "restoring mean a with a tangential pair", view.ids[k]))
                 dv = 0.25 * lam0 * (ref[j, 0] - mean[j, 0])
-                new = [{"sat_id": view.ids[k], "t_ns": t_w_ns + int(round(dt * to_real[j] * NS)), "dv_t_mps": dv,
-                        "kind": "fallback", "policy": self.name} for dt in (0.0, period / 2)]
+                t0 = grid.slot_times_s[first_allowed_pair(slots_ok, grid.slots_per_orbit)]  # inside the windows
+                new = [{"sat_id": view.ids[k], "t_ns": t_w_ns + int(round((t0 + dt) * to_real[j] * NS)),
+                        "dv_t_mps": dv, "kind": "fallback", "policy": self.name} for dt in (0.0, period / 2)]
             if new:
                 spacing = max(c.min_burn_spacing_s, period * to_real[j])
                 self._busy_until_ns[k] = max(r["t_ns"] for r in new) + int(spacing * NS)
@@ -417,24 +409,11 @@ class AbsolutePolicy(PolicyBase):
         return drag_along_track_mps2(mean, ballistic, self.context.atmosphere, view.earth, view.t_s)
 
     def _allowed_slots(self, view: FleetView, k: int, lead_s: float, grid: Grid, to_real: float):
-        """Slots outside the Earth's shadow (cylindrical shadow, low-precision Sun) and not over a masked
-        ground station (the satellite's place on its mean orbit at the slot's phase), as configured."""
-        c = self.config
-        if not (c.no_burn_in_eclipse or c.burn_mask_stations_rad):
+        """The slots the configured burn windows allow (:mod:`policies.burn_windows`), or ``None``."""
+        if not windows_configured(self.config):
             return None
         t = view.t_s + lead_s + grid.slot_times_s * to_real
-        allowed = np.ones(t.size, dtype=bool)
-        if c.no_burn_in_eclipse:
-            from sim.shadow import in_earth_shadow
-
-            allowed &= ~in_earth_shadow(view.epoch, t, view.mean_ns[k], view.earth, grid.slot_u_rad)
-        if c.burn_mask_stations_rad:
-            from sim.elements import mean_circular_position_eci
-            from sim.stations import over_stations
-
-            r = mean_circular_position_eci(view.mean_ns[k], grid.slot_u_rad)
-            allowed &= ~over_stations(r, view.epoch, t, np.array(c.burn_mask_stations_rad), view.earth)
-        return allowed
+        return allowed_slots(self.config, view.epoch, t, view.mean_ns[k], view.earth, grid.slot_u_rad)
 
     def _rows_from_plan(self, sat_id: str, dv: np.ndarray, grid: Grid, t_w_ns: int, to_real: float) -> list[dict]:
         """Impulse rows of a plan; slots below 0.1 % of the plan's largest impulse (ADMM residue) are dropped."""

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.absolute import AbsolutePolicy, _check_stations, reference_mean, wrap
+from policies.absolute import AbsolutePolicy, reference_mean, wrap
 from policies.base import Param
+from policies.burn_windows import check_stations
 from policies.keeping import drag_along_track_mps2
 from sim.fleet import FleetView
 from sim.manoeuvres import ImpulseTable, Plan
@@ -53,7 +54,7 @@ class RelativeConfig:
     burn_mask_stations_rad: tuple[tuple[float, float, float], ...] | None
 
     def __post_init__(self) -> None:
-        _check_stations(self.burn_mask_stations_rad)
+        check_stations(self.burn_mask_stations_rad)
 
     # the names the shared planner reads
     @property

@@ -249,16 +249,15 @@ def test_ground_station_mask_keeps_burns_out_of_contacts(tmp_path):
     window = "window_orbits = 3"  # more slots to choose from when some are masked
     for name, extra in (("free", window), ("masked", f"{window}\nburn_mask_stations_deg = {stations}")):
         summary, samples, man, _e = _run(tmp_path, SINGLE.format(days=12.0, box_km=2.0, extra=extra), name)
-        man = man[man["kind"] == "keeping"]
-        assert len(man) >= 4
+        assert len(man[man["kind"] == "keeping"]) >= 4  # (and the fallback pairs obey the mask too)
         in_box[name] = summary["satellites"][0]["time_in_box_fraction"]
         states = _states_at_burns(samples, man, earth)
         elev[name] = np.rad2deg(elevation_rad(states[:, :3], epoch, man["t_ns"].to_numpy() / 1e9, st_rad, earth))
     assert np.any(elev["free"] >= 5.0)  # unmasked plans do burn in contacts
     assert np.all(elev["masked"] < 5.0 + 1.0)  # 1 deg: mean-orbit position (~10 km) seen near the horizon
-    # acquisition may find no feasible plan among the unmasked slots and fall back once (measured: 1.7 % of
-    # the 12 days outside, all on day 1); afterwards the box is held
-    assert in_box["masked"] >= in_box["free"] - 0.05, in_box
+    # some plans find no feasible impulses among the unmasked slots and take the logged fallback pair, which
+    # restores a but not the phase (measured: twice in the 12 days, 96 % of the time in the box against 100 %)
+    assert in_box["masked"] >= in_box["free"] - 0.1, in_box
 
 
 def test_station_mask_is_validated():
