@@ -33,6 +33,7 @@ from sim.linear import (
     impulse_response_matrix,
     propagate_free,
     secular_drift_response,
+    state_transition_matrix,
 )
 from sim.mean_elements import secular_rates
 
@@ -209,16 +210,11 @@ def along_track_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s
     differences ``r0 (d_udot + cos i d_raandot) t``; and with ``d_idot`` the phase drift of the
     turning plane ``r0 phase_per_i d_idot t^2 / 2``. ``t_checks_s`` as in :func:`free_drift`.
     """
-    from sim.linear import state_transition_matrix
-
     dt = np.asarray(t_checks_s, dtype=float)
     v0 = np.sqrt(mu_m3ps2 / r0_m)
-    if dt.ndim == 1:
-        phi = state_transition_matrix(r0_m, mu_m3ps2, dt)  # (m, 6, 6)
-        out = x_now @ (r0_m * (phi[:, 3, :] - 2.0 * phi[:, 1, :] / v0)).T  # (n, m)
-    else:
-        phi = state_transition_matrix(r0_m, mu_m3ps2, dt)  # (n, m, 6, 6)
-        out = np.einsum("nmj,nj->nm", r0_m * (phi[..., 3, :] - 2.0 * phi[..., 1, :] / v0), x_now)
+    phi = state_transition_matrix(r0_m, mu_m3ps2, dt)  # (m, 6, 6) shared times, (n, m, 6, 6) per satellite
+    row = r0_m * (phi[..., 3, :] - 2.0 * phi[..., 1, :] / v0)  # along-track output per unit initial state
+    out = x_now @ row.T if dt.ndim == 1 else np.einsum("nmj,nj->nm", row, x_now)  # (n, m)
     dt = np.broadcast_to(dt, out.shape)
     out = out - 1.5 * drag_t_mps2[:, None] * dt * dt
     out = out + r0_m * (d_udot + np.cos(i_ref_rad) * d_raandot)[:, None] * dt
