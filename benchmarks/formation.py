@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.constants import DEFAULT_EARTH
+from sim.core.constants import DEFAULT_EARTH
+from sim.jobs.run import run
 from sim.record.formation import formation_table
 from sim.record.parquet import read_table
-from sim.run import run
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "constellations" / "scenarios"

@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 def _one(args):
     scenario, out, years, policy = args
-    from sim.run import run
+    from sim.jobs.run import run
 
     t0 = time.perf_counter()
     summary = run(scenario, out, years=years, policy=policy, progress=False)
@@ -64,7 +64,7 @@ def shell_1584(years: float, policies: list[str], fidelity: str = "mean") -> Non
 
 
 def shell_24(years: float) -> None:
-    from sim.compare import compare
+    from sim.jobs.compare import compare
 
     scenario = ROOT / "constellations" / "scenarios" / "walker_24_550.toml"
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,8 +88,8 @@ def shell_24(years: float) -> None:
 def shell_24_horizons(horizons_years: list[float], policies: list[str]) -> None:
     """The 24-satellite shell run once per policy to the longest horizon and cut at every horizon: the raw
     budget jumps where a group raise falls, the corrected one does not depend on where the window ends."""
-    from sim.compare import budgets_at_horizon, compare, parse_policy_spec
-    from sim.constants import JULIAN_YEAR_S, EarthModel
+    from sim.core.constants import JULIAN_YEAR_S, EarthModel
+    from sim.jobs.compare import budgets_at_horizon, compare, parse_policy_spec
 
     scenario = ROOT / "constellations" / "scenarios" / "walker_24_550.toml"
     with tempfile.TemporaryDirectory() as tmp:

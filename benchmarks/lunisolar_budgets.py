@@ -63,7 +63,7 @@ def main() -> None:
     p.add_argument("--years", type=float, default=1.0)
     p.add_argument("--cases", default="walker,sso")
     a = p.parse_args()
-    from sim.run import run
+    from sim.jobs.run import run
 
     for case in [c.strip() for c in a.cases.split(",")]:
         rows = {}

@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.constants import EarthModel  # noqa: E402
-from sim.elements import keplerian_to_cartesian  # noqa: E402
+from sim.core.constants import EarthModel  # noqa: E402
+from sim.kernels.elements import keplerian_to_cartesian  # noqa: E402
 
 ATM = {"model": "exponential", "rho0_kgpm3": 3.614e-13, "h0_m": 700000.0, "scale_height_m": 88667.0}
 
@@ -91,11 +91,11 @@ def throughput(args) -> None:
         path.write_text(json.dumps(data))
         py = sys.executable
         # warm the compiled-code caches of both (heyoka caches JIT output on disk)
-        subprocess.run([py, "-m", "sim.cli", "propagate", str(path), "--out", str(Path(tmp) / "w.csv")],
+        subprocess.run([py, "-m", "sim.jobs.cli", "propagate", str(path), "--out", str(Path(tmp) / "w.csv")],
                        check=True, cwd=ROOT, capture_output=True)
         subprocess.run([py, str(ROOT / "benchmarks" / "heyoka_reference.py"), str(path), "--tol",
                         str(args.ref_tol)], check=True, capture_output=True)
-        t_cli, _ = timed([py, "-m", "sim.cli", "propagate", str(path), "--out", str(Path(tmp) / "o.csv")],
+        t_cli, _ = timed([py, "-m", "sim.jobs.cli", "propagate", str(path), "--out", str(Path(tmp) / "o.csv")],
                          args.repeat)
         t_ref, out = timed([py, str(ROOT / "benchmarks" / "heyoka_reference.py"), str(path), "--tol",
                             str(args.ref_tol), "--out-npy", str(Path(tmp) / "ref.npy")], args.repeat)
@@ -132,7 +132,7 @@ def mean_fast_path(args) -> None:
     2-satellite run first, so JIT compilation and imports are not counted; the mean propagator's time is the
     best of ``--repeat`` runs)."""
     from sim.forces.atmosphere import ExponentialAtmosphere
-    from sim.mean_elements import cartesian_to_mean
+    from sim.kernels.mean_elements import cartesian_to_mean
     from sim.propagation.fleet import ForceModel, propagate_states
     from sim.propagation.mean import STATUS_OK, propagate_mean
 

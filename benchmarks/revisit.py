@@ -25,8 +25,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from policies.plane_rotation_planner import PlanError, PlannerOptions, plan_revisit  # noqa: E402
-from sim.revisit import fly_plan, load_case, make_problem, plan_case, run_revisit  # noqa: E402
+from policies.plane_rotation import PlanError, PlannerOptions, plan_revisit  # noqa: E402
+from sim.jobs.revisit import fly_plan, load_case, make_problem, plan_case, run_revisit  # noqa: E402
 
 SCENARIOS = ROOT / "constellations" / "scenarios"
 SWEEP_CASE = SCENARIOS / "revisit_leo300_i65_low_thrust.toml"

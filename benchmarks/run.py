@@ -20,7 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 
 def timed_run(scenario: Path, years: float, policy: str) -> tuple[float, dict]:
-    from sim.run import run
+    from sim.jobs.run import run
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

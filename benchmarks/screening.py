@@ -6,13 +6,13 @@
 1. ``--objects N --days D``: N seeded LEO objects (perigee 400-1500 km altitude, e < 0.01, random planes)
    propagated with vectorised SGP4 (``sgp4.api.SatrecArray`` through :func:`sim.io.tle.propagate_catalogue`)
    on a ``--step-s`` grid in blocks of ``--block-h`` hours (blocks share their boundary sample), every pair
-   screened with :func:`sim.conjunction.screen_grid` (k-d tree per sample, linear filter, Hermite TCA) in
+   screened with :func:`sim.conjunction.screen.screen_grid` (k-d tree per sample, linear filter, Hermite TCA) in
    the default 0.5 x 17 x 20 km RTN ellipsoid. Prints the wall time of propagation and screening, the
    process CPU time (the wall time of an otherwise idle machine: the work is single-threaded) and the
    number of conjunctions.
 2. ``--year``: ``keepsim run`` of ``constellations/scenarios/walker_24_550_debris.toml`` (24 satellites, deadband
    keeping, 125 debris objects, daily screening over 1.5 days with avoidance and the collision check of
-   every keeping plan), then the run's collision figures (:func:`sim.screen_job.collision_report`).
+   every keeping plan), then the run's collision figures (:func:`sim.jobs.screen.collision_report`).
 """
 
 from __future__ import annotations
@@ -79,8 +79,8 @@ def all_vs_all(n: int, days: float, step_s: float, block_h: float) -> dict:
 
 
 def year_run(out: Path, days: float) -> dict:
-    from sim.run import run
-    from sim.screen_job import collision_report
+    from sim.jobs.run import run
+    from sim.jobs.screen import collision_report
 
     wall0, cpu0 = time.perf_counter(), time.process_time()
     summary = run(ROOT / "constellations" / "scenarios" / "walker_24_550_debris.toml", out, years=days / 365.25,

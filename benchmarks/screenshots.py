@@ -45,7 +45,7 @@ def _free_port() -> int:
 def _run(scenario: str, days: float, work: Path) -> Path:
     out = work / Path(scenario).stem
     if not (out / "summary.json").exists():
-        subprocess.run([sys.executable, "-m", "sim.cli", "run", str(SCENARIOS / scenario), "--years",
+        subprocess.run([sys.executable, "-m", "sim.jobs.cli", "run", str(SCENARIOS / scenario), "--years",
                         f"{days / 365.25:.6f}", "--out", str(out), "--overwrite"], check=True, cwd=ROOT,
                        stdout=subprocess.DEVNULL)
     return out

@@ -39,7 +39,7 @@ VARIANTS = (
     ("+ Sun + Moon", '["sun", "moon"]', "false"),
     ("+ Sun + Moon + SRP", '["sun", "moon"]', "true"),
 )
-from sim.constants import JULIAN_YEAR_S as YEAR_S  # noqa: E402  (after the path set-up)
+from sim.core.constants import JULIAN_YEAR_S as YEAR_S  # noqa: E402  (after the path set-up)
 
 #: Satellites flown in the one plane (slots spread in phase): the engine's mean-element fast path only takes
 #: groups of at least 16 satellites sharing a clock (``MEAN_MIN_GROUP``); the drifts are their mean.
@@ -70,7 +70,7 @@ def _slopes_per_year(samples) -> tuple[float, float]:
     last sample, averaged over the satellites (a change over the span, not a fitted slope: the semi-annual and
     monthly terms would tilt a least-squares line)."""
     from constellations.sso import local_time_of_ascending_node_s
-    from sim.time import parse_epoch_utc
+    from sim.core.time import parse_epoch_utc
 
     epoch = parse_epoch_utc(_EPOCH[0])
     dis, dls = [], []
@@ -97,9 +97,9 @@ def theory_di_deg_per_year(altitude_m: float, ltan_h: float, epoch: str, bodies:
     over ``years`` with daily steps (the Moon's monthly terms average out over the span).
     """
     from constellations.sso import raan_for_ltan_rad, sun_synchronous_inclination_rad
-    from sim.constants import DEFAULT_EARTH
+    from sim.core.constants import DEFAULT_EARTH
+    from sim.core.time import parse_epoch_utc
     from sim.forces.third_body import MU_M3PS2, position_m
-    from sim.time import parse_epoch_utc
 
     earth = DEFAULT_EARTH
     a = earth.re_m + altitude_m
@@ -125,7 +125,7 @@ def run_case(title: str, years: float, fidelities: list[str], altitude_km: float
              ltan_h: float | None = None) -> None:
     import pandas as pd
 
-    from sim.run import run
+    from sim.jobs.run import run
 
     text = SCENARIO.read_text()
     alt = altitude_km if altitude_km is not None else 700.0

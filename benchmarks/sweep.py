@@ -33,8 +33,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.sweep import format_summary, run_sweep  # noqa: E402
-from sim.sweep_table import NONDETERMINISTIC  # noqa: E402
+from sim.jobs.sweep import (  # noqa: E402
+    NONDETERMINISTIC,  # noqa: E402
+    format_summary,
+    run_sweep,
+)
 
 SCENARIO = ROOT / "constellations" / "scenarios" / "walker_24_550.toml"
 COMMON = ["spacecraft.ballistic_spread_frac=uniform(0.02,0.10)", "spacecraft.injection_sigma_a_m=uniform(5,50)",

@@ -43,7 +43,7 @@ TDX_INJECTION_DI_DEG = 0.0095
 def _case(third_body: bool, years: float, out: Path) -> dict:
     import pandas as pd
 
-    from sim.run import run
+    from sim.jobs.run import run
 
     text = SCENARIO.read_text()
     if third_body:
@@ -75,7 +75,7 @@ def main() -> None:
     ap.add_argument("--cases", default="j2,sunmoon", help="comma-separated: j2 (J2 + drag), sunmoon (+ Sun, Moon)")
     args = ap.parse_args()
     from constellations.sso import third_body_mean_rates
-    from sim.constants import EarthModel
+    from sim.core.constants import EarthModel
 
     earth = EarthModel()
     with tempfile.TemporaryDirectory() as tmp:

@@ -10,7 +10,7 @@
    satellites 90 deg apart in one SIMD batch) propagated for ``--years`` under J2 + Sun + Moon, no drag,
    with the VSOP2013/ELP2000 series truncated at each threshold (ELP at the finest VSOP, VSOP at the finest
    ELP). Daily states are converted to mean
-   elements (:func:`sim.mean_elements.cartesian_to_mean`) and the mean-inclination drift is the slope of a
+   elements (:func:`sim.kernels.mean_elements.cartesian_to_mean`) and the mean-inclination drift is the slope of a
    least-squares line (deg/yr; the difference of the first and last day is printed beside it). Cost:
    satellite-days per CPU second of the batch over 120 days, best of ``--repeat`` interleaved rounds
    (compiled code warmed up first), measured for each series with its body alone and added for the pairs;
@@ -36,7 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.constants import EarthModel  # noqa: E402
+from sim.core.constants import EarthModel  # noqa: E402
 from sim.forces import third_body as tb  # noqa: E402
 
 EPOCH = np.datetime64("2026-01-01T00:00:00", "ns")
@@ -51,7 +51,7 @@ DRIFT_MATCH = 0.005
 
 def _sso_states(earth: EarthModel, n: int = 4) -> np.ndarray:
     from constellations.sso import raan_for_ltan_rad, sun_synchronous_inclination_rad
-    from sim.mean_elements import mean_to_cartesian
+    from sim.kernels.mean_elements import mean_to_cartesian
 
     a = earth.re_m + 700e3
     inc = float(sun_synchronous_inclination_rad(a, 0.0, earth))
@@ -72,7 +72,7 @@ def _force(earth, bodies, vsop: float, elp: float):
 def _drift(earth, s0, years: float, bodies, vsop: float, elp: float):
     """(mean-inclination slope deg/yr, first-to-last change deg, day-7 positions (n, 3) m, size of the Taylor
     decomposition) for one threshold pair."""
-    from sim.mean_elements import cartesian_to_mean
+    from sim.kernels.mean_elements import cartesian_to_mean
     from sim.propagation.fleet import propagate_states
     from sim.propagation.numerical import integrator
 

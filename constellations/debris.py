@@ -22,6 +22,11 @@ from __future__ import annotations
 import numpy as np
 from sgp4.api import WGS72, Satrec
 
+from sim.io.scenario import load_scenario
+from sim.jobs.assemble import build_setup
+from sim.kernels.frames import rtn_basis
+from sim.propagation.fleet import propagate_states
+
 _WGS72_MU_KM3PS2 = 398600.8
 _WGS72_RE_KM = 6378.135
 _EPOCH0 = np.datetime64("1949-12-31T00:00:00", "ns")
@@ -99,7 +104,6 @@ def plant_encounter(target_state_eci, t_s: float, epoch, satnum: int, *, miss_rt
     encounter time; the fit matches the SGP4 state there to ~1 mm and ~1e-6 m/s (TLE rounding of the angles
     to 1e-4 deg adds up to ~10 m).
     """
-    from sim.frames import rtn_basis
 
     s = np.asarray(target_state_eci, dtype=float)
     basis = rtn_basis(s)
@@ -150,9 +154,6 @@ def planted_for_scenario(scenario_path, plant_days, seed: int, first_satnum: int
     """Objects planted on the satellites of a scenario at the given days (one satellite each, chosen by the
     seed), from the satellites' free-flight trajectories under the scenario's force model (valid until
     their first manoeuvre). Miss vectors of a few tens of metres, crossing angles 30-150 deg."""
-    from sim.assemble import build_setup
-    from sim.io.scenario import load_scenario
-    from sim.propagation.fleet import propagate_states
 
     scenario = load_scenario(scenario_path)
     setup = build_setup(scenario)
@@ -174,7 +175,6 @@ def planted_for_scenario(scenario_path, plant_days, seed: int, first_satnum: int
 def main(argv=None) -> int:
     import argparse
 
-    from sim.io.scenario import load_scenario
 
     ap = argparse.ArgumentParser(description="Write a synthetic debris TLE catalogue for a scenario.")
     ap.add_argument("scenario")

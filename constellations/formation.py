@@ -22,7 +22,7 @@ Examples
 >>> f.elements_mean.shape, f.ids
 ((2, 6), ('TSX', 'TDX'))
 >>> import numpy as np
->>> from sim.roe import min_rn_separation_m
+>>> from sim.kernels.roe import min_rn_separation_m
 >>> round(float(min_rn_separation_m(f.roe, f.chief_mean[0])))
 300
 """
@@ -34,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from constellations.sso import frozen_eccentricity, raan_for_ltan_rad, sun_synchronous_repeat_ground_track
-from sim.constants import DEFAULT_EARTH, EarthModel
-from sim.roe import deputy_from_roe, roe_from_mean
-from sim.time import parse_epoch_utc
+from sim.core.constants import DEFAULT_EARTH, EarthModel
+from sim.core.time import parse_epoch_utc
+from sim.kernels.roe import deputy_from_roe, roe_from_mean
 
 __all__ = ["TandemFormation", "helix_deputy", "helix_roe", "tandem_formation", "terrasar_x_reference_orbit"]
 
@@ -54,7 +54,7 @@ class TandemFormation:
     epoch : ``datetime64[ns]`` UTC epoch of the elements.
     ids : ``("TSX", "TDX")`` (chief first).
     elements_mean : (2, 6) mean nonsingular elements ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)``.
-    roe : (6,) ROE of the deputy w.r.t. the chief (:mod:`sim.roe` layout), dimensionless.
+    roe : (6,) ROE of the deputy w.r.t. the chief (:mod:`sim.kernels.roe` layout), dimensionless.
     mass_kg, drag_area_m2, drag_coefficient : (2,) spacecraft properties.
     ballistic_coefficient_m2pkg : (2,) ``C_D A / m``.
     revs, days, ltan_h : the reference-orbit design (repeat cycle, local time of the ascending node).
@@ -98,7 +98,7 @@ def terrasar_x_reference_orbit(epoch="2026-01-01T00:00:00Z", revs: int = 167, da
     :func:`constellations.sso.frozen_eccentricity`, RAAN from the mean local time of the ascending
     node at ``epoch`` (:func:`constellations.sso.raan_for_ltan_rad`), ``alpha = alpha0_rad``.
     ``rates`` optionally replaces the first-order J2 secular rates by a mean theory's
-    (``sim.mean_elements.secular_rates``: with J2^2 and J3..J6 it gives i = 97.439 deg).
+    (``sim.kernels.mean_elements.secular_rates``: with J2^2 and J3..J6 it gives i = 97.439 deg).
     """
     ep = parse_epoch_utc(epoch) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
     a, i = sun_synchronous_repeat_ground_track(revs, days, 0.0, earth, rates)
@@ -134,7 +134,7 @@ def helix_deputy(chief_mean: np.ndarray, a_de_m: float = 300.0, a_di_m: float = 
                  phase_rad: float = np.pi / 2, along_track_m: float = 0.0) -> np.ndarray:
     """Deputy mean elements (..., 6) on a helix about ``chief_mean`` (..., 6).
 
-    The inverse of the ROE definition (:func:`sim.roe.deputy_from_roe`) applied to
+    The inverse of the ROE definition (:func:`sim.kernels.roe.deputy_from_roe`) applied to
     :func:`helix_roe`: same ``a``, ``e_d = e_c + de``, ``i_d = i_c + di_x``,
     ``raan_d = raan_c + di_y / sin i_c``, ``alpha_d = alpha_c + dlambda - (raan_d - raan_c) cos i_c``.
 

@@ -1,10 +1,10 @@
 """Sun-synchronous, repeat-ground-track and frozen-eccentricity orbit design; local time of the node.
 
 The closed-form design functions use MEAN elements under first-order J2 secular theory
-(:func:`sim.roe.j2_secular_rates_radps`): ``raan' = -3/2 n J2 (Re/p)^2 cos i`` and the perigee and
+(:func:`sim.kernels.roe.j2_secular_rates_radps`): ``raan' = -3/2 n J2 (Re/p)^2 cos i`` and the perigee and
 mean-anomaly rates of Vallado, *Fundamentals of Astrodynamics and Applications*, 4th ed., ch. 9.
 :func:`sun_synchronous_inclination_secular_rad` solves the sun-synchronous condition with the run's own
-secular theory instead: J2, J2^2 and the zonals of :func:`sim.mean_elements.secular_rates`, plus the
+secular theory instead: J2, J2^2 and the zonals of :func:`sim.kernels.mean_elements.secular_rates`, plus the
 long-term mean node rate of the Sun and the Moon when they are switched on
 (:func:`sim.propagation.averaged_third_body.third_body_rates`, averaged over a year with the node held
 at its local time). That is the inclination whose mean node follows the mean Sun in a run: at 600 km
@@ -15,10 +15,10 @@ Local time of the ascending node (LTAN) is the hour angle of the node from the S
 alpha_sun), in seconds of day (:func:`local_time_of_ascending_node_s`) or hours
 (:func:`local_time_of_ascending_node_h`). The Sun's right ascension comes from the low-precision
 formula of the *Astronomical Almanac* (section C, "low-precision formulas for the Sun") with its time
-argument in TT (from the UTC epoch by :func:`sim.time.j2000_tt_s`): accurate to 0.01 deg in right
+argument in TT (from the UTC epoch by :func:`sim.core.time.j2000_tt_s`): accurate to 0.01 deg in right
 ascension (2.4 s of time) between 1950 and 2050. ``sun="mean"`` (the default) uses the mean Sun
 (right ascension = mean longitude L, moving uniformly at 0.9856474 deg/day, the
-:data:`sim.constants.SUN_MEAN_MOTION_RADPS` of the tropical year to 4e-8), which is what a
+:data:`sim.core.constants.SUN_MEAN_MOTION_RADPS` of the tropical year to 4e-8), which is what a
 sun-synchronous node follows and what keepsim's LTAN means everywhere (the absolute policy's LTAN
 window, the ``ltan_s`` column of the samples); ``sun="apparent"`` the true Sun, which differs from the
 mean one by the equation of time (up to ~16 min).
@@ -27,8 +27,8 @@ Frame. The Almanac's right ascension is of date (it advances at the tropical rat
 equinox), while keepsim's inertial frame is TEME of the run's epoch held fixed (no precession), in which
 the ephemeris Sun of :mod:`sim.forces.third_body` advances at the sidereal rate. The Sun is therefore
 referred to the frame before it is compared with a node: its right ascension less the precession along the
-equator since the epoch (:data:`sim.constants.PRECESSION_RA_RADPS`, 46 arcsec a year), and the
-sun-synchronous node rate in the frame is :data:`sim.constants.SUN_SYNCHRONOUS_RATE_RADPS` (0.9856123
+equator since the epoch (:data:`sim.core.constants.PRECESSION_RA_RADPS`, 46 arcsec a year), and the
+sun-synchronous node rate in the frame is :data:`sim.core.constants.SUN_SYNCHRONOUS_RATE_RADPS` (0.9856123
 deg/day). Without this a node held on the mean Sun of date would gain 3.1 s of local time a year on the
 Sun that lights the orbit.
 
@@ -52,7 +52,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import brentq
 
-from sim.constants import (
+from sim.core.constants import (
     DAY_S,
     DEFAULT_EARTH,
     EARTH_J3,
@@ -61,8 +61,11 @@ from sim.constants import (
     SUN_SYNCHRONOUS_RATE_RADPS,
     EarthModel,
 )
-from sim.roe import j2_secular_rates_radps
-from sim.time import j2000_tt_s, parse_epoch_utc
+from sim.core.time import j2000_tt_s, parse_epoch_utc
+from sim.forces.third_body import check_bodies, position_m
+from sim.kernels.mean_elements import MAX_ECCENTRICITY, secular_rates
+from sim.kernels.roe import j2_secular_rates_radps
+from sim.propagation.averaged_third_body import third_body_rates
 
 __all__ = [
     "SSO_REL_TOL",
@@ -190,7 +193,6 @@ def _year_samples_s() -> np.ndarray:
 @functools.lru_cache(maxsize=8)
 def _year_positions_m(body: str, epoch_ns: int) -> np.ndarray:
     """Positions (k, 3) of ``body`` at :func:`_year_samples_s` after the epoch (read-only, cached per epoch)."""
-    from sim.forces.third_body import position_m
 
     out = position_m(body, np.datetime64(epoch_ns, "ns"), _year_samples_s())
     out.flags.writeable = False
@@ -199,8 +201,6 @@ def _year_positions_m(body: str, epoch_ns: int) -> np.ndarray:
 
 def _third_body_mean_rates(a_m: float, earth: EarthModel, third_body, epoch, ltan_h):
     """``rates(e, i_rad)`` of :func:`third_body_mean_rates`, with the year's body positions computed once."""
-    from sim.forces.third_body import check_bodies
-    from sim.propagation.averaged_third_body import third_body_rates
 
     bodies = check_bodies(tuple(third_body))
     if not bodies:
@@ -227,7 +227,7 @@ def sun_synchronous_inclination_secular_rad(a_m: float, e: float | None = None, 
 
         raan'_zonal(a, e, i) + <raan'_third_body(a, e, i)> = n_sun
 
-    with ``raan'_zonal = sim.mean_elements.secular_rates(...)[4]`` (Brouwer's J2 and J2^2 terms, the
+    with ``raan'_zonal = sim.kernels.mean_elements.secular_rates(...)[4]`` (Brouwer's J2 and J2^2 terms, the
     Eckstein–Hechler J3..J6 terms of ``earth.zonals``), the third bodies' year-mean node rate of
     :func:`third_body_mean_rates` (none by default) and ``n_sun =`` :data:`SUN_SYNCHRONOUS_RATE_RADPS` (the
     mean Sun's motion in keepsim's fixed frame).
@@ -254,20 +254,18 @@ def sun_synchronous_inclination_secular_rad(a_m: float, e: float | None = None, 
 
     Examples
     --------
-    >>> from sim.constants import DEFAULT_EARTH
+    >>> from sim.core.constants import DEFAULT_EARTH
     >>> a = DEFAULT_EARTH.re_m + 600e3
     >>> i = sun_synchronous_inclination_secular_rad(a, earth=DEFAULT_EARTH.with_zonals(4))
     >>> round(float(np.rad2deg(i)), 4), round(float(np.rad2deg(sun_synchronous_inclination_rad(a))), 4)
     (97.8118, 97.7877)
     """
-    from sim.mean_elements import MAX_ECCENTRICITY, secular_rates
 
     a = float(a_m)
     if not np.isfinite(a) or a <= earth.re_m:
         raise ValueError(f"a_m: must be a finite semi-major axis above Re = {earth.re_m} m, got {a_m}")
     if e is not None and not 0.0 <= e < MAX_ECCENTRICITY:
         raise ValueError(f"e: must be in [0, {MAX_ECCENTRICITY}) (keepsim's near-circular theory), got {e}")
-    from sim.forces.third_body import check_bodies
 
     bodies = check_bodies(tuple(third_body))
     if bodies:
@@ -294,27 +292,26 @@ def sun_synchronous_inclination_secular_rad(a_m: float, e: float | None = None, 
     return i
 
 
-def is_sun_synchronous(mean_ns: np.ndarray, earth: EarthModel, rel_tol: float = SSO_REL_TOL) -> np.ndarray:
-    """Which orbits are sun-synchronous: mean node rate (:func:`sim.mean_elements.secular_rates`, the run's
+def is_sun_synchronous(mean_nonsingular: np.ndarray, earth: EarthModel, rel_tol: float = SSO_REL_TOL) -> np.ndarray:
+    """Which orbits are sun-synchronous: mean node rate (:func:`sim.kernels.mean_elements.secular_rates`, the run's
     zonal theory) equal to :data:`SUN_SYNCHRONOUS_RATE_RADPS` within ``rel_tol`` of it.
 
     Parameters
     ----------
-    mean_ns : (n, 6) or (6,) mean elements ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)``; NaN rows are False.
+    mean_nonsingular : (n, 6) or (6,) mean elements ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)``; NaN rows are False.
 
     Returns
     -------
     Boolean array (n,) (or a scalar bool for one orbit).
     """
-    from sim.mean_elements import secular_rates
 
-    m = np.atleast_2d(np.asarray(mean_ns, dtype=float))
+    m = np.atleast_2d(np.asarray(mean_nonsingular, dtype=float))
     ok = np.all(np.isfinite(m), axis=1) & (m[:, 0] > earth.re_m)
     out = np.zeros(len(m), dtype=bool)
     if np.any(ok):
         rate = secular_rates(m[ok], earth)[:, 4]
         out[ok] = np.abs(rate - SUN_SYNCHRONOUS_RATE_RADPS) <= rel_tol * SUN_SYNCHRONOUS_RATE_RADPS
-    return out if np.ndim(mean_ns) == 2 else bool(out[0])
+    return out if np.ndim(mean_nonsingular) == 2 else bool(out[0])
 
 
 def _check_rgt(revs: int, days: int) -> None:
@@ -349,7 +346,7 @@ def repeat_ground_track_a_m(revs: int, days: int, i_rad: float, e: float = 0.0,
     ----------
     revs, days : positive integers. i_rad : mean inclination, rad. e : mean eccentricity.
     rates : optional secular-rate function ``rates(mean_elements (6,), earth) -> (6,)`` in the layout
-        ``(a, ex, ey, i, raan, alpha)`` (e.g. ``sim.mean_elements.secular_rates``, which adds J2^2 and
+        ``(a, ex, ey, i, raan, alpha)`` (e.g. ``sim.kernels.mean_elements.secular_rates``, which adds J2^2 and
         J3..J6 terms); its ``[4]`` and ``[5]`` replace the first-order node and latitude rates.
 
     Returns
@@ -428,7 +425,7 @@ def sun_right_ascension_rad(epoch, t_s=0.0, sun: str = "mean") -> np.ndarray:
 
     ``sun="apparent"`` returns ``alpha`` (0.01 deg, 1950-2050); ``sun="mean"`` returns ``L``, the
     right ascension of the fictitious mean Sun. ``n`` comes from the UTC epoch through the project's time
-    scale (:func:`sim.time.j2000_tt_s`: TT - UTC = 32.184 s + the leap seconds).
+    scale (:func:`sim.core.time.j2000_tt_s`: TT - UTC = 32.184 s + the leap seconds).
 
     Parameters
     ----------
@@ -509,6 +506,6 @@ def raan_for_ltan_rad(ltan_h, epoch, t_s=0.0, sun: str = "mean") -> np.ndarray:
 def sun_right_ascension_in_frame_rad(epoch, t_s=0.0, sun: str = "mean") -> np.ndarray:
     """The Sun's right ascension in keepsim's inertial frame of ``epoch`` (equinox of the epoch held fixed) at
     ``t_s`` after it, rad: :func:`sun_right_ascension_rad` (of date) less the precession along the equator
-    since the epoch (:data:`sim.constants.PRECESSION_RA_RADPS`; 46 arcsec, 3.1 s of local time, a year). Not
+    since the epoch (:data:`sim.core.constants.PRECESSION_RA_RADPS`; 46 arcsec, 3.1 s of local time, a year). Not
     wrapped. The local-time functions and the absolute policy's mean-Sun reference use it."""
     return sun_right_ascension_rad(epoch, t_s, sun) - PRECESSION_RA_RADPS * np.asarray(t_s, dtype=float)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.constants import DEFAULT_EARTH, EarthModel
+from sim.core.constants import DEFAULT_EARTH, EarthModel
 
 __all__ = ["MIN_ALTITUDE_M", "WalkerConstellation", "combine", "walker", "walker_delta", "walker_star"]
 

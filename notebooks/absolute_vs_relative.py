@@ -39,9 +39,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from sim.compare import budgets_at_horizon, compare
-from sim.constants import JULIAN_YEAR_S, EarthModel
-from sim.demo import bundled_scenario
+from sim.core.constants import JULIAN_YEAR_S, EarthModel
+from sim.jobs.compare import budgets_at_horizon, compare
+from sim.jobs.demo import bundled_scenario
 from sim.record.parquet import read_table
 
 HORIZON_YEARS = float(os.environ.get("KEEPSIM_NOTEBOOK_YEARS", "2.0"))

@@ -43,7 +43,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import constellations
-from sim.sweep import format_summary, run_sweep
+from sim.jobs.sweep import format_summary, run_sweep
 
 DAYS = float(os.environ.get("KEEPSIM_NOTEBOOK_DAYS", "60"))
 SAMPLES = int(os.environ.get("KEEPSIM_NOTEBOOK_SAMPLES", "16"))

@@ -52,8 +52,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from constellations.formation import tandem_formation
-from sim.constants import DEFAULT_EARTH
-from sim.roe import min_rn_separation_m, roe_stm_j2
+from sim.core.constants import DEFAULT_EARTH
+from sim.kernels.roe import min_rn_separation_m, roe_stm_j2
 
 f = tandem_formation()
 chief = f.chief_mean
@@ -72,9 +72,9 @@ print(f"J2 rotation of de: {np.rad2deg(rate) * 86400:.3f} deg/day -> e/i perpend
 # samples alone (osculating states -> RTN, mean elements -> ROE).
 
 # %%
+from sim.jobs.run import run
 from sim.record.formation import formation_table
 from sim.record.parquet import read_table
-from sim.run import run
 
 free_dir = OUT / "uncontrolled"
 run(ROOT / "constellations/scenarios/tandem_x_uncontrolled.toml", free_dir, years=HORIZON_DAYS / 365.25,

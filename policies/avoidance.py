@@ -1,6 +1,6 @@
 """Collision avoidance: the screening task, minimum-dv avoidance plans, and the collision check of every plan.
 
-``make_collision_hooks(scenario, setup, ctx) -> (plan_screen, tasks)`` is what :func:`sim.run.make_simulation`
+``make_collision_hooks(scenario, setup, ctx) -> (plan_screen, tasks)`` is what :func:`sim.jobs.run.make_simulation`
 calls when ``[screening] enabled``:
 
 =================  =========================================================================================
@@ -21,7 +21,7 @@ Avoidance plan (:class:`AvoidancePlanner`). For each encounter above threshold o
 (and the disk of radius ``1.1 miss_limit``). That region is convex (an ellipse for a small hard body), so any
 tangent half-plane ``n . m >= h(n)`` (``h`` its support function, from Foster Pc on rays of the plane) is a
 safe linearised separation constraint; with the linear model ``m = m0 + P B^T G dv`` (``G`` Baranov's impulse
-response at the TCA, :func:`sim.linear.impulse_response_matrix`; ``B`` the RTN basis at the TCA; ``P`` the
+response at the TCA, :func:`sim.kernels.linear.impulse_response_matrix`; ``B`` the RTN basis at the TCA; ``P`` the
 plane axes) the cheapest normal for one encounter is ``min_n (h(n) - n . m0) / max |n^T P B^T G|`` (the L1
 optimum of one linear constraint puts the whole impulse on the most effective slot and component). The plan is
 then the L1 fuel-optimal solution of all of the satellite's encounters together (OSQP,
@@ -36,10 +36,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.conjunction_assess import conjunction_rows, formation_separation_m
-from sim.conjunction_predict import CatalogueGrid, Screener, ScreeningConfig, pending_impulses
-from sim.manoeuvres import ImpulseTable, Plan
-from sim.pc import cov_rtn_to_eci, pc_foster_2d
+from policies.qp import L1ImpulsePlanner
+from sim.conjunction import (
+    CatalogueGrid,
+    Screener,
+    ScreeningConfig,
+    conjunction_rows,
+    formation_separation_m,
+    pending_impulses,
+)
+from sim.conjunction.pc import cov_rtn_to_eci, pc_foster_2d
+from sim.engine import ImpulseTable, Plan
+from sim.io.tle import read_catalogue
+from sim.kernels.frames import rtn_basis
+from sim.kernels.linear import impulse_response_matrix
 
 NS = 1_000_000_000
 #: Avoidance aims at this fraction of the Pc threshold, and this factor on the miss limit.
@@ -99,8 +109,6 @@ class AvoidancePlanner:
 
     def _linearise(self, res, e: int, slots_s: np.ndarray, period_s: float):
         """``(A (2, k*3), m0 (2,), cov_xz (2, 2), key)`` of encounter ``e`` of a single-primary screening."""
-        from sim.frames import rtn_basis
-        from sim.linear import impulse_response_matrix
 
         enc = res.encounters
         s1 = np.r_[enc.r1[e], enc.v1[e]]
@@ -119,7 +127,6 @@ class AvoidancePlanner:
 
     def plan(self, sim, k: int, t_now_ns: int):
         """Impulse rows for satellite ``k`` and a report dict; rows empty when nothing is needed or possible."""
-        from policies.qp import L1ImpulsePlanner
 
         c = self.config
         f = sim.fleet
@@ -239,8 +246,6 @@ class CollisionHooks:
         ids = setup.fleet.ids
         catalogue = None
         if scenario.screening.catalog_file:
-            from sim.io.tle import read_catalogue
-
             catalogue = CatalogueGrid(read_catalogue(scenario.screening.catalog_file), scenario.epoch)
         self.formations = []
         form = getattr(scenario, "formation", None)
@@ -378,6 +383,6 @@ class CollisionHooks:
 
 
 def make_collision_hooks(scenario, setup, ctx):
-    """``(plan_screen or None, [ScreeningTask])`` for :func:`sim.run.make_simulation`."""
+    """``(plan_screen or None, [ScreeningTask])`` for :func:`sim.jobs.run.make_simulation`."""
     hooks = CollisionHooks(scenario, setup)
     return (hooks.plan_screen if hooks.config.screen_plans else None), [ScreeningTask(hooks)]

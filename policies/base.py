@@ -2,9 +2,9 @@
 
 A policy decides; the engine executes. At every policy check the engine calls
 
-    plan = policy.check(view)          # view: sim.fleet.FleetView (read-only)
+    plan = policy.check(view)          # view: sim.engine.fleet.FleetView (read-only)
 
-and executes the returned :class:`sim.manoeuvres.Plan` after validating it and passing it through the
+and executes the returned :class:`sim.engine.manoeuvres.Plan` after validating it and passing it through the
 collision check. A policy may also report the deviations it tracks (written to ``samples.parquet`` as
 ``dev_*`` columns and used for ``time_in_box_fraction``) through ``tracked(view)``, and keep internal
 state it can save and restore (``get_state`` / ``set_state``, JSON-able) so a resumed run is identical.
@@ -30,19 +30,18 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from sim.constants import EarthModel
-from sim.errors import ConfigError
-from sim.fleet import FleetView
-from sim.manoeuvres import Plan
+from sim.core.constants import EarthModel
+from sim.core.errors import ConfigError
+from sim.engine import FleetView, Plan
 
 #: Built-in policies: name -> "module:Class" (imported on first use).
 REGISTRY: dict[str, str] = {
     "none": "policies.simple:NonePolicy",
     "deadband": "policies.simple:DeadbandPolicy",
-    "absolute": "policies.absolute:AbsolutePolicy",
-    "relative": "policies.relative:RelativePolicy",
-    "formation": "policies.formation:FormationPolicy",
-    "plane_rotation": "policies.plane_rotation:PlaneRotationPolicy",
+    "absolute": "policies.keeping.absolute:AbsolutePolicy",
+    "relative": "policies.keeping.relative:RelativePolicy",
+    "formation": "policies.formation.policy:FormationPolicy",
+    "plane_rotation": "policies.plane_rotation.policy:PlaneRotationPolicy",
 }
 
 _UNIT_TO_SI = {"km": ("m", 1e3), "m": ("m", 1.0), "deg": ("rad", math.pi / 180.0), "rad": ("rad", 1.0),

@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from policies.base import Param, PolicyBase
-from sim.fleet import FleetView
-from sim.manoeuvres import ImpulseTable, Plan
+from sim.engine import FleetView, ImpulseTable, Plan
 
 
 @dataclass(frozen=True)
@@ -64,14 +63,14 @@ class DeadbandPolicy(PolicyBase):
         self._busy_until_ns = np.full(len(context.ids), -1, dtype=np.int64)
 
     def tracked(self, view: FleetView) -> dict[str, np.ndarray]:
-        return {"a_decay_m": view.nominal_mean[:, 0] - view.mean_ns[:, 0]}
+        return {"a_decay_m": view.nominal_mean[:, 0] - view.mean_nonsingular[:, 0]}
 
     def boxes(self) -> dict[str, float]:
         return {"a_decay_m": self.config.max_decay_m}
 
     def check(self, view: FleetView) -> Plan:
         mu = view.earth.mu_m3ps2
-        a = view.mean_ns[:, 0]
+        a = view.mean_nonsingular[:, 0]
         a_target = view.nominal_mean[:, 0] + self.config.target_offset_m
         due = (view.active & (view.nominal_mean[:, 0] - a >= self.config.max_decay_m)
                & (self._busy_until_ns < view.t_ns) & (view.propellant_kg > 0))

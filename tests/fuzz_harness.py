@@ -4,24 +4,24 @@ Four targets, each a ``check_<target>(data: bytes, workdir) -> Outcome`` and a h
 mutated inputs (:data:`STRATEGIES`):
 
 - ``scenario``: the bundled scenarios and ``tests/scenarios_ok`` (plus one with ``[[imports]]`` of a TLE and
-  an OEM file) go through :func:`sim.run.load_run_scenario` and :func:`sim.assemble.build_setup`;
-- ``propagate``: ``keepsim propagate IN.json --out OUT.csv`` through :func:`sim.cli.main`, in-process; the
+  an OEM file) go through :func:`sim.jobs.run.load_run_scenario` and :func:`sim.jobs.assemble.build_setup`;
+- ``propagate``: ``keepsim propagate IN.json --out OUT.csv`` through :func:`sim.jobs.cli.main`, in-process; the
   numerical propagation itself is replaced by a stub returning the initial states (the fuzz is about input
   handling; ``real_propagation=True`` runs the integrator on small jobs);
-- ``pc``: ``keepsim pc CASE.json`` through :func:`sim.cli.main` (Foster, Chan, Monte Carlo cases);
-- ``revisit``: ``keepsim revisit CASE.toml`` through :func:`sim.cli.main` with the planning job replaced by
-  :func:`sim.revisit.load_case` (the case reader is what is fuzzed).
+- ``pc``: ``keepsim pc CASE.json`` through :func:`sim.jobs.cli.main` (Foster, Chan, Monte Carlo cases);
+- ``revisit``: ``keepsim revisit CASE.toml`` through :func:`sim.jobs.cli.main` with the planning job replaced by
+  :func:`sim.jobs.revisit.load_case` (the case reader is what is fuzzed).
 
 Mutations: structural ones on the decoded document (delete, duplicate, retype, garble or re-unit a key,
 NaN/inf/huge/tiny numbers, a table replaced by a scalar or emptied) and textual ones on the bytes (truncate,
 insert random bytes, delete/duplicate/swap lines, flip a character).
 
-The oracle. For the CLI targets: :func:`sim.cli.main` returns 0 or 2 (1, an internal error, or any exception
+The oracle. For the CLI targets: :func:`sim.jobs.cli.main` returns 0 or 2 (1, an internal error, or any exception
 escaping ``main`` is a failure) and on 2 stderr is exactly one line ``keepsim <cmd>: <src>: <field>: <message>``
 whose field starts with a key of the format (or a key of the input, for an "unknown field" error); a syntax
 error may instead name the line (``<src>:<line>: invalid JSON: ...``), and a document that is not a JSON object
 the file only. For the TOML targets (scenario and
-revisit) a rejection is a :class:`sim.errors.ScenarioError` with *every* problem on its own line, each
+revisit) a rejection is a :class:`sim.core.errors.ScenarioError` with *every* problem on its own line, each
 ``<src>:<line>: <field>: <message>`` (the loaders report all problems at once, one per line). An accepted
 scenario must build a fleet with finite states, masses and drag coefficients and a positive sample step,
 check interval and duration (no silent garbage). Every input has a time limit (:data:`TIME_LIMIT_S`).
@@ -161,9 +161,9 @@ mass_kg = 50.0
 
 
 def _write_oem(path: Path) -> None:
-    from sim.constants import EARTH_MU_M3PS2, EARTH_RE_M
-    from sim.elements import keplerian_to_cartesian
+    from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
     from sim.io.ccsds import OemSegment, write_oem
+    from sim.kernels.elements import keplerian_to_cartesian
 
     a = EARTH_RE_M + 600e3
     n = math.sqrt(EARTH_MU_M3PS2 / a**3)
@@ -175,8 +175,8 @@ def _write_oem(path: Path) -> None:
 
 
 def propagate_bases() -> dict[str, dict]:
-    from sim.constants import EarthModel
-    from sim.elements import keplerian_to_cartesian
+    from sim.core.constants import EarthModel
+    from sim.kernels.elements import keplerian_to_cartesian
 
     earth = EarthModel()
     kep = np.array([[earth.re_m + 700e3 + 10e3 * k, 0.001, np.deg2rad(98.19), 0.1 * k, 0.0, 0.2 * k] for k in range(2)])
@@ -372,8 +372,7 @@ _LINE = re.compile(r"^(?P<line>\d+): (?P<rest>.*)$", re.S)
 
 
 def _scenario_roots() -> set:
-    from sim.io import schema
-
+    from sim.io.schema import fields as schema
     return {s.name for s in schema.SECTIONS} | {"toml", "file", "years", "seed", "policy"}
 
 
@@ -411,9 +410,9 @@ def _fail(target, why, t0, data: bytes = b"") -> Outcome:
 
 def check_scenario(data: bytes, workdir: Path) -> Outcome:
     """Load + build one scenario; see the module docstring for the oracle."""
-    from sim.assemble import build_setup
-    from sim.errors import KeepsimError
-    from sim.run import load_run_scenario
+    from sim.core.errors import KeepsimError
+    from sim.jobs.assemble import build_setup
+    from sim.jobs.run import load_run_scenario
 
     t0 = time.perf_counter()
     path = Path(workdir) / "fuzz_scenario.toml"
@@ -485,7 +484,7 @@ def _json_top_keys(data: bytes) -> set:
 
 def _run_cli(argv: list[str]) -> tuple[int | None, str, str | None]:
     """``(rc, stderr, escaped)``: ``escaped`` names an exception that got out of ``main``."""
-    from sim.cli import main
+    from sim.jobs.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     try:
@@ -541,7 +540,7 @@ def check_propagate(data: bytes, workdir: Path, real_propagation: bool = False) 
     syntax = re.compile(r"^(:\d+: invalid JSON: \S|: expected a JSON object at the top level$)")
     if real_propagation:
         return _cli_outcome("propagate", argv, "keepsim propagate: in.json", roots, syntax, t0, data)
-    with mock.patch("sim.propagation.fleet.propagate_states", _stub_propagate):
+    with mock.patch("sim.jobs.cli.propagate_states", _stub_propagate):
         return _cli_outcome("propagate", argv, "keepsim propagate: in.json", roots, syntax, t0, data)
 
 
@@ -557,7 +556,7 @@ def check_pc(data: bytes, workdir: Path) -> Outcome:
 
 def check_revisit(data: bytes, workdir: Path) -> Outcome:
     """``keepsim revisit`` on one case, the job replaced by its case reader."""
-    import sim.revisit as rv
+    import sim.jobs.revisit as rv
 
     t0 = time.perf_counter()
     src = Path(workdir) / "case.toml"
@@ -740,10 +739,11 @@ def check_outpath(data: bytes, workdir: Path) -> Outcome:
     base = Path(workdir) / f"case_{time.monotonic_ns()}"
     path, unchanged = _make_path(base, case["kind"])
     argv = _outpath_argv(case, path, Path(workdir))
-    patches = [mock.patch("sim.run.make_simulation", _work_started),
-               mock.patch("sim.screen_job.screen_scenario", _work_started),
-               mock.patch("sim.compare._run_one", _work_started), mock.patch("sim.run.read_table", _work_started),
-               mock.patch("sim.propagation.fleet.propagate_states", _work_started)]
+    patches = [mock.patch("sim.jobs.run.make_simulation", _work_started),
+               mock.patch("sim.jobs.screen.screen_scenario", _work_started),
+               mock.patch("sim.jobs.compare._run_one", _work_started),
+               mock.patch("sim.jobs.run.read_table", _work_started),
+               mock.patch("sim.jobs.cli.propagate_states", _work_started)]
     out, err = io.StringIO(), io.StringIO()
     started, rc = False, None
     with contextlib.ExitStack() as stack:
@@ -776,7 +776,7 @@ def check_outpath(data: bytes, workdir: Path) -> Outcome:
 
 
 def main_cli(argv):
-    from sim.cli import main
+    from sim.jobs.cli import main
 
     return main(argv)
 
@@ -867,7 +867,7 @@ def check_finalize(data: bytes, workdir: Path) -> Outcome:
 
     import pandas as pd
 
-    import sim.rundir
+    import sim.jobs.rundir
 
     t0 = time.perf_counter()
     case = json.loads(data)
@@ -887,7 +887,7 @@ def check_finalize(data: bytes, workdir: Path) -> Outcome:
     def killed(step, n):
         raise _Killed()
 
-    with mock.patch.object(sim.rundir, "hard_exit", killed):
+    with mock.patch.object(sim.jobs.rundir, "hard_exit", killed):
         for argv, fault in steps:
             if fault:
                 os.environ["KEEPSIM_FAULT_AT"] = fault

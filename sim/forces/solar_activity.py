@@ -43,7 +43,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from sim.constants import DAY_S, JULIAN_YEAR_S
+from sim.core.constants import DAY_S, JULIAN_YEAR_S
 
 #: Ap is defined on 0..400 (Bartels' 3-hourly ap scale); daily Ap is a mean of those.
 AP_MAX = 400.0

@@ -20,10 +20,10 @@ numerical path integrates.
 Frames and time
 ---------------
 keepsim's inertial frame is TEME of the run's epoch (true equator, mean equinox; see
-:mod:`sim.export`), held fixed over the run like the J2 axis (the pole's precession, 0.006 deg a year,
+:mod:`sim.jobs.export.job`), held fixed over the run like the J2 axis (the pole's precession, 0.006 deg a year,
 is neglected). ICRF and FK5 J2000 coincide with EME2000 to 0.02 arcsec; they are rotated into TEME by the
 constant matrix :func:`sim.io.imports.eme2000_to_teme_matrix` at the epoch. The series' time is TDB; keepsim
-uses TT (TDB - TT < 1.7 ms), from UTC by the leap-second table of :func:`sim.time.tt_minus_utc_s`.
+uses TT (TDB - TT < 1.7 ms), from UTC by the leap-second table of :func:`sim.core.time.tt_minus_utc_s`.
 
 Perturbation
 ------------
@@ -41,6 +41,9 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+
+from sim.core.time import j2000_tt_s
+from sim.io.imports import eme2000_to_teme_matrix
 
 __all__ = ["BODIES", "MU_M3PS2", "AU_M", "VSOP_THRESHOLD", "ELP_THRESHOLD", "ROTATION_PARS", "acceleration_mps2",
            "acceleration_expr", "position_expr", "position_eme2000_m", "position_m", "inertial_rotation",
@@ -153,8 +156,6 @@ def position_eme2000_m(body: str, t_tt_s) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _rotation_cached(epoch_ns: int) -> np.ndarray:
-    from sim.io.imports import eme2000_to_teme_matrix
-
     m = np.asarray(eme2000_to_teme_matrix(np.datetime64(epoch_ns, "ns")), dtype=float)
     m.flags.writeable = False
     return m
@@ -177,8 +178,6 @@ def position_m(body: str, epoch, t_s) -> np.ndarray:
 
 
 def _position(body: str, epoch_ns: int, t_s: np.ndarray) -> np.ndarray:
-    from sim.time import j2000_tt_s
-
     epoch = np.datetime64(epoch_ns, "ns")
     return position_eme2000_m(body, j2000_tt_s(epoch) + t_s) @ inertial_rotation(epoch).T
 

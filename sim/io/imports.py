@@ -32,7 +32,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.errors import KeepsimError
+from sim.core.errors import KeepsimError
+from sim.core.time import julian_date_utc
+from sim.io.ccsds import CcsdsFormatError, parse_ccsds_time, parse_oem, xml_message_type
+from sim.io.text import TextFileError, read_utf8
+from sim.io.tle import (
+    SGP4_ERRORS,
+    TLEFormatError,
+    catalogue_subset,
+    parse_omm_kvn,
+    parse_omm_xml,
+    parse_tle,
+    propagate_catalogue,
+    teme_to_tod_matrix,
+)
 
 __all__ = ["ImportFileError", "ImportedState", "detect_format", "eme2000_to_teme_matrix", "frame_to_teme_matrix",
            "hermite_interpolate", "lagrange_interpolate", "oem_state_at", "read_import"]
@@ -94,8 +107,6 @@ def eme2000_to_teme_matrix(epoch) -> np.ndarray:
     ``M = (TEME<-TOD) N P``. Time argument: Julian centuries of UTC from J2000 (TT - UTC ~ 69 s moves the
     axes by < 1e-4 arcsec). The truncated nutation leaves ~0.05 arcsec (~2 m at LEO radius).
     """
-    from sim.io.tle import teme_to_tod_matrix
-    from sim.time import julian_date_utc
 
     t = (julian_date_utc(np.datetime64(epoch, "ns")) - 2451545.0) / 36525.0
     zeta = (2306.2181 * t + 0.30188 * t**2 + 0.017998 * t**3) * _ARCSEC
@@ -121,8 +132,6 @@ def frame_to_teme_matrix(ref_frame: str, epoch) -> np.ndarray:
     if name == "TEME":
         return np.eye(3)
     if name == "TOD":
-        from sim.io.tle import teme_to_tod_matrix
-
         return np.asarray(teme_to_tod_matrix(np.datetime64(epoch, "ns"))).T
     if name in _EME:
         return eme2000_to_teme_matrix(epoch)
@@ -203,8 +212,6 @@ def _segment_state(seg, epoch: np.datetime64) -> np.ndarray:
 
 
 def _span(seg) -> tuple[np.datetime64, np.datetime64]:
-    from sim.io.ccsds import parse_ccsds_time
-
     t = seg.times
     start, stop = t[0], t[-1]
     for key, pick in (("USEABLE_START_TIME", max), ("USEABLE_STOP_TIME", min)):
@@ -249,8 +256,6 @@ def detect_format(text: str) -> str:
     if head.startswith("CCSDS_OEM_VERS"):
         return "oem"
     if head.startswith("<"):
-        from sim.io.ccsds_xml import xml_message_type
-
         return xml_message_type(text) or "xml"
     if head.startswith("CCSDS_OMM_VERS"):
         return "omm"
@@ -272,8 +277,6 @@ def _pick(labels: list[tuple[str, str]], objects, name: str) -> list[int]:
 
 
 def _read_text(path: Path) -> str:
-    from sim.io.text import TextFileError, read_utf8
-
     try:
         return read_utf8(path)
     except TextFileError as exc:
@@ -283,8 +286,6 @@ def _read_text(path: Path) -> str:
 
 
 def _catalogue_states(text: str, fmt: str, name: str, epoch: np.datetime64, objects=None) -> list[ImportedState]:
-    from sim.io.tle import SGP4_ERRORS, catalogue_subset, parse_omm_kvn, parse_omm_xml, parse_tle, propagate_catalogue
-
     if fmt == "tle":
         cat = parse_tle(text, name)
     elif text.lstrip().startswith("<"):
@@ -310,8 +311,6 @@ def _catalogue_states(text: str, fmt: str, name: str, epoch: np.datetime64, obje
 
 
 def _oem_states(text: str, name: str, epoch: np.datetime64, objects=None) -> list[ImportedState]:
-    from sim.io.ccsds import parse_oem
-
     oem = parse_oem(text, name)
     by_object: dict[str, list] = {}
     for seg in oem.segments:
@@ -367,8 +366,6 @@ def read_import(path, fmt: str | None, epoch, objects=None) -> list[ImportedStat
     ------
     ImportFileError naming ``file``, ``format``, ``epoch_utc`` or ``objects[k]``.
     """
-    from sim.io.ccsds import CcsdsFormatError
-    from sim.io.tle import TLEFormatError
 
     p = Path(path)
     text = _read_text(p)

@@ -38,8 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.constants import DEFAULT_CR, EarthModel
-from sim.errors import KeepsimError
+from sim.core.constants import DEFAULT_CR, EarthModel
+from sim.core.errors import KeepsimError
+from sim.core.time import parse_epoch_utc
+from sim.forces.third_body import check_bodies
+from sim.io.text import TextFileError, read_utf8
 from sim.propagation.numerical import default_tolerance
 
 #: A state below this altitude is rejected as input (it cannot be a satellite), m; and above this one
@@ -137,7 +140,6 @@ def _vector3(obj: dict, key: str, where: str, src: str, unit: str) -> np.ndarray
 
 def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
     """Validate a decoded ``keepsim propagate`` JSON document; raise :class:`InputError` on problems."""
-    from sim.time import parse_epoch_utc
 
     if not isinstance(data, dict):
         raise InputError(f"{src}: expected a JSON object at the top level")
@@ -184,8 +186,6 @@ def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
     if third_body is None:
         third_body = []
     try:
-        from sim.forces.third_body import check_bodies
-
         third_body = check_bodies(third_body, where="force_model.third_body")
     except ValueError as exc:
         raise InputError(f"{src}: {exc}") from None
@@ -304,7 +304,6 @@ def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str
 
 def load_propagate_input(path: str | Path) -> PropagateJob:
     """Read and validate a ``keepsim propagate`` JSON file."""
-    from sim.io.text import TextFileError, read_utf8
 
     p = Path(path)
     try:

@@ -15,7 +15,7 @@ Frames: TEME and keepsim's inertial frame
 -----------------------------------------
 SGP4 outputs True-Equator Mean-Equinox (TEME) coordinates. keepsim's inertial frame has the Earth's
 rotation axis (and J2) along +Z and an Earth-fixed frame obtained by rotating about +Z by GMST
-(:func:`sim.time.gmst_rad`). TEME is exactly such a frame: TEME -> pseudo-Earth-fixed is a rotation by
+(:func:`sim.core.time.gmst_rad`). TEME is exactly such a frame: TEME -> pseudo-Earth-fixed is a rotation by
 GMST (IAU-82) about the true pole. keepsim therefore uses TEME states *as its inertial frame* without
 rotation. What that implies: (i) TEME is a frame of date; over a scenario of days to weeks its axes
 move by precession-nutation (~50 arcsec/yr, < 0.2 arcsec per day), far below the fidelity of TLEs
@@ -39,9 +39,9 @@ import numpy as np
 from sgp4 import omm as _omm
 from sgp4.api import WGS72, Satrec, SatrecArray
 
-from sim.errors import KeepsimError
-from sim.io.ccsds_kvn import parse_ccsds_time
-from sim.time import julian_date_utc, parse_epoch_utc
+from sim.core.errors import KeepsimError
+from sim.core.time import julian_date_utc, parse_epoch_utc
+from sim.io.ccsds import parse_ccsds_time
 
 __all__ = [
     "Catalogue",

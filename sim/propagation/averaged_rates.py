@@ -1,7 +1,7 @@
 """Right-hand side of the mean-element propagator: orbit-averaged drag rates and the fast J2 secular rates.
 
 :func:`drag_rates` averages the Gauss variational equations over one orbit (kernel :func:`_orbit_average`,
-node count :func:`_auto_nodes`); :func:`mean_rates` adds :func:`sim.mean_elements.secular_rates`;
+node count :func:`_auto_nodes`); :func:`mean_rates` adds :func:`sim.kernels.mean_elements.secular_rates`;
 :func:`_j2_secular` is the J2 part of those secular rates in fewer array passes, for the stepping in
 :mod:`sim.propagation.mean_run`. The propagator itself is :mod:`sim.propagation.mean`.
 
@@ -13,7 +13,7 @@ same for every satellite, so no Kepler equation is solved and no node trigonomet
 mean ellipse ``r = a (1 - ex cos F - ey sin F)``, ``e sin E = ex sin F - ey cos F``, and
 ``r cos u = a [cos F - ex + ey (ex sin F - ey cos F) / (1 + sqrt(1 - e^2))]`` (``sin u`` likewise).
 The J2 short-period motion enters at first order in J2 and zeroth order in e, from the Eckstein–Hechler
-terms of :mod:`sim.mean_elements` (checked against them in the tests):
+terms of :mod:`sim.kernels.mean_elements` (checked against them in the tests):
 
 - radius ``r = r_kepler - J2 Re^2 / a (3/2 - 9/4 sin^2 i - 1/4 sin^2 i cos 2u)`` (a constant shift of
   up to ~8 km and a cos 2u term, i.e. a few per cent of density);
@@ -55,8 +55,8 @@ import functools
 import numpy as np
 from scipy.special import ive
 
-from sim.constants import EarthModel
-from sim.mean_elements import secular_rates
+from sim.core.constants import EarthModel
+from sim.kernels.mean_elements import secular_rates
 
 #: ``n_nodes=None``: choose the node count from the fleet's excursions (see the module docstring).
 DEFAULT_NODES = None
@@ -225,13 +225,13 @@ def _orbit_average(a, ex, ey, inc, b, earth: EarthModel, density, n_nodes: int) 
     return out
 
 
-def drag_rates(mean_ns: np.ndarray, earth: EarthModel, ballistic_m2pkg, atmosphere, t_s: float = 0.0,
+def drag_rates(mean_nonsingular: np.ndarray, earth: EarthModel, ballistic_m2pkg, atmosphere, t_s: float = 0.0,
                n_nodes: int | None = DEFAULT_NODES) -> np.ndarray:
     """Orbit-averaged drag rates of the mean elements.
 
     Parameters
     ----------
-    mean_ns : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)``.
+    mean_nonsingular : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)``.
     earth : Earth constants (``mu_m3ps2``, ``re_m``, ``j2``, ``rotation_radps``, shape).
     ballistic_m2pkg : (n,) or scalar ``B = C_D A / m``, m^2/kg.
     atmosphere : object with ``density_kgpm3(altitude_m, t_s)`` (:class:`sim.forces.atmosphere.Atmosphere`).
@@ -250,7 +250,7 @@ def drag_rates(mean_ns: np.ndarray, earth: EarthModel, ballistic_m2pkg, atmosphe
         dey/dt = [-p cos u R + ((p + r) sin u + r ey) T] / h - r ex sin u cot i N / h
         di/dt  = r cos u N / h,     draan/dt = r sin u N / (h sin i)
     """
-    m, single = _as2d(mean_ns, "mean_ns")
+    m, single = _as2d(mean_nonsingular, "mean_nonsingular")
     n = m.shape[0]
     b = np.broadcast_to(np.asarray(ballistic_m2pkg, dtype=float), (n,))
     a, ex, ey, inc = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
@@ -266,18 +266,18 @@ def drag_rates(mean_ns: np.ndarray, earth: EarthModel, ballistic_m2pkg, atmosphe
     return out[0] if single else out
 
 
-def mean_rates(mean_ns: np.ndarray, earth: EarthModel, ballistic_m2pkg=0.0, atmosphere=None,
+def mean_rates(mean_nonsingular: np.ndarray, earth: EarthModel, ballistic_m2pkg=0.0, atmosphere=None,
                t_s: float = 0.0, n_nodes: int | None = DEFAULT_NODES) -> np.ndarray:
-    """Total mean-element rates: :func:`sim.mean_elements.secular_rates` plus :func:`drag_rates`
+    """Total mean-element rates: :func:`sim.kernels.mean_elements.secular_rates` plus :func:`drag_rates`
     (skipped when ``atmosphere`` is None). Shapes and units as :func:`drag_rates`."""
-    rates = secular_rates(mean_ns, earth)
+    rates = secular_rates(mean_nonsingular, earth)
     if atmosphere is not None:
-        rates = rates + drag_rates(mean_ns, earth, ballistic_m2pkg, atmosphere, t_s, n_nodes)
+        rates = rates + drag_rates(mean_nonsingular, earth, ballistic_m2pkg, atmosphere, t_s, n_nodes)
     return rates
 
 
 def _j2_secular(a, e2, inc, earth: EarthModel):
-    """J2 part of :func:`sim.mean_elements.secular_rates` as ``(w, raan_dot, alpha_dot)``, rad/s, (n,) each.
+    """J2 part of :func:`sim.kernels.mean_elements.secular_rates` as ``(w, raan_dot, alpha_dot)``, rad/s, (n,) each.
 
     ``w`` is the apsidal rate (``d ex/dt = -w ey``, ``d ey/dt = w ex``); the same equations (Brouwer 1959
     first order and J2^2, Eckstein–Hechler J2^2 in alpha) with fewer array passes, checked equal in the tests.

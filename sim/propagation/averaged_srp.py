@@ -62,7 +62,8 @@ import functools
 
 import numpy as np
 
-from sim.constants import EarthModel
+from sim.core.constants import EarthModel
+from sim.forces.srp import acceleration_mps2, shadow_factor
 
 __all__ = ["BISECTION_STEPS", "EDGE_GAUSS_ORDER", "EDGE_LEVELS", "EDGE_TOL", "GAUSS_ORDER", "SRP_CELLS",
            "srp_a_offset_m", "srp_rates"]
@@ -161,7 +162,6 @@ def _gauss(acc, rtn, wgt, r, cu, su, vr, el):
 
 def _points(f_rad, el, frame, sun_m, re_m):
     """Weighted Gauss rates (k, m, 6) at ``f_rad`` (k, m) for a unit C_R A/m."""
-    from sim.forces.srp import acceleration_mps2
 
     r_m, rtn, wgt, r, cu, su, vr = _geometry(f_rad, el, frame)
     acc = np.asarray(acceleration_mps2(r_m, sun_m, 1.0, re_m), dtype=float)
@@ -172,13 +172,13 @@ def _take(el, frame, idx):
     return {k: (v[idx] if isinstance(v, np.ndarray) else v) for k, v in el.items()}, tuple(u[idx] for u in frame)
 
 
-def srp_rates(mean_ns: np.ndarray, sun_position_m: np.ndarray, cr_area_over_mass_m2pkg, earth: EarthModel,
+def srp_rates(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_area_over_mass_m2pkg, earth: EarthModel,
               n_cells: int = SRP_CELLS, order: int = GAUSS_ORDER, edge_order: int = EDGE_GAUSS_ORDER) -> np.ndarray:
     """Orbit-averaged SRP rates of the mean elements (see the module docstring).
 
     Parameters
     ----------
-    mean_ns : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)`` in keepsim's inertial frame.
+    mean_nonsingular : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)`` in keepsim's inertial frame.
     sun_position_m : (3,) or (n, 3) geocentric inertial position of the Sun, m, held fixed over the orbit.
     cr_area_over_mass_m2pkg : (n,) or scalar ``C_R A / m``, m^2/kg.
     earth : Earth constants (``mu_m3ps2``; ``re_m`` for the shadow; ``j2`` for the orbit's short-period radius).
@@ -193,15 +193,15 @@ def srp_rates(mean_ns: np.ndarray, sun_position_m: np.ndarray, cr_area_over_mass
     Example
     -------
     >>> import numpy as np
-    >>> from sim.constants import EarthModel
+    >>> from sim.core.constants import EarthModel
     >>> m = np.array([6378137.0 + 700e3, 0.0, 0.0, np.radians(98.0), 0.0, 0.0])
     >>> rates = srp_rates(m, np.array([1.496e11, 0.0, 0.0]), 0.02, EarthModel())  # the Sun over the node line
     >>> rates.shape, bool(abs(rates[2]) > abs(rates[1]))
     ((6,), True)
     """
-    arr = np.asarray(mean_ns, dtype=float)
+    arr = np.asarray(mean_nonsingular, dtype=float)
     if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"mean_ns: expected shape (6,) or (n, 6), got {arr.shape}")
+        raise ValueError(f"mean_nonsingular: expected shape (6,) or (n, 6), got {arr.shape}")
     single = arr.ndim == 1
     m = np.atleast_2d(arr)
     n = m.shape[0]
@@ -231,7 +231,6 @@ def _anti_sun_latitude(m, sun):
 def _level_points(lo, hi, nu_lo, nu_hi, el, frame, sun, re_m, n_iter):
     """Bisection, in edge cells ``[lo, hi]`` (P,), for the points where the shadow factor has gone the
     fractions :data:`EDGE_LEVELS` of the way from its value at ``lo`` to its value at ``hi``; (3, P)."""
-    from sim.forces.srp import shadow_factor
 
     q = np.asarray(EDGE_LEVELS)[:, None]
     level = nu_lo + q * (nu_hi - nu_lo)  # (3, P)
@@ -263,7 +262,6 @@ def _pieces(m, sun, earth, el, frame, n_cells, order, edge_order, n_iter, cut=No
     factor has gone :data:`EDGE_LEVELS` of its change across the cell), and, if ``cut`` ((n,) rad) is given,
     the piece containing ``cut`` split there. Every F is in ``[start, start + 2 pi)``.
     """
-    from sim.forces.srp import shadow_factor
 
     step = 2.0 * np.pi / n_cells
     start = _anti_sun_latitude(m, sun)
@@ -338,7 +336,6 @@ def _sum_by(idx, values, n):
 
 def _power(f_rad, el, frame, sun_m, re_m):
     """SRP power per unit mass ``f . v`` (k, P) for a unit C_R A/m, times the time weight ``r / a``."""
-    from sim.forces.srp import acceleration_mps2
 
     r_m, (r_hat, t_hat, _), wgt, r, _, _, vr = _geometry(f_rad, el, frame)
     acc = np.asarray(acceleration_mps2(r_m, sun_m, 1.0, re_m), dtype=float)
@@ -346,7 +343,7 @@ def _power(f_rad, el, frame, sun_m, re_m):
     return (vr * np.einsum("kmi,kmi->km", acc, r_hat) + h / r * np.einsum("kmi,kmi->km", acc, t_hat)) * wgt
 
 
-def srp_a_offset_m(mean_ns: np.ndarray, sun_position_m: np.ndarray, cr_area_over_mass_m2pkg, earth: EarthModel,
+def srp_a_offset_m(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_area_over_mass_m2pkg, earth: EarthModel,
                    n_cells: int = SRP_CELLS, order: int = GAUSS_ORDER,
                    edge_order: int = EDGE_GAUSS_ORDER) -> np.ndarray:
     """Osculating minus mean semi-major axis caused by SRP at the satellite's place on its orbit, m.
@@ -361,16 +358,16 @@ def srp_a_offset_m(mean_ns: np.ndarray, sun_position_m: np.ndarray, cr_area_over
 
     Parameters
     ----------
-    mean_ns : (6,) or (n, 6) mean elements; the satellite is at the mean argument of latitude ``alpha``.
+    mean_nonsingular : (6,) or (n, 6) mean elements; the satellite is at the mean argument of latitude ``alpha``.
     sun_position_m, cr_area_over_mass_m2pkg, earth, n_cells, order, edge_order : as :func:`srp_rates`.
 
     Returns
     -------
     () or (n,) ``a_osc - a_mean``, m.
     """
-    arr = np.asarray(mean_ns, dtype=float)
+    arr = np.asarray(mean_nonsingular, dtype=float)
     if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"mean_ns: expected shape (6,) or (n, 6), got {arr.shape}")
+        raise ValueError(f"mean_nonsingular: expected shape (6,) or (n, 6), got {arr.shape}")
     m = np.atleast_2d(arr)
     n = m.shape[0]
     cr = np.broadcast_to(np.asarray(cr_area_over_mass_m2pkg, dtype=float), (n,))

@@ -32,7 +32,7 @@ the variation of parameters)::
     dalpha/dt = -(2 / (n a)) dR/da + eta / ((1 + eta) n a^2) e dR/de - cos i draan/dt
 
 (``dR/da = (2 R2 + 3 R3) / a``; the Kepler mean motion and the zonal terms come from
-:func:`sim.mean_elements.secular_rates`). For a circular orbit this is ``dh_hat/dt = -(3 mu_b / (2 n d^3))
+:func:`sim.kernels.mean_elements.secular_rates`). For a circular orbit this is ``dh_hat/dt = -(3 mu_b / (2 n d^3))
 (h_hat . s_hat)(h_hat x s_hat)`` and ``dalpha/dt = -(mu_b / (n d^3)) (1 - 3 (h_hat . s_hat)^2) - cos i
 draan/dt``.
 
@@ -52,7 +52,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.constants import EarthModel
+from sim.core.constants import EarthModel
+from sim.forces.third_body import MU_M3PS2
 
 __all__ = ["third_body_rates", "tidal_a_offset_m", "tidal_rates"]
 
@@ -148,7 +149,7 @@ def _node_components(s, n_hat, m_hat, h_hat):
                      np.einsum("ij,ij->i", s_hat, h_hat)], axis=1), d
 
 
-def tidal_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, body_positions_m: dict[str, np.ndarray],
+def tidal_a_offset_m(r_m: np.ndarray, mean_nonsingular: np.ndarray, body_positions_m: dict[str, np.ndarray],
                      earth: EarthModel, mu_m3ps2: dict[str, float] | None = None) -> np.ndarray:
     """Osculating minus mean semi-major axis caused by the third bodies at the satellite's position, m.
 
@@ -163,7 +164,7 @@ def tidal_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, body_positions_m: dic
     Parameters
     ----------
     r_m : (3,) or (n, 3) inertial positions, m.
-    mean_ns : (6,) or (n, 6) the matching mean elements (only a, ex, ey, i, raan are used).
+    mean_nonsingular : (6,) or (n, 6) the matching mean elements (only a, ex, ey, i, raan are used).
     body_positions_m, earth, mu_m3ps2 : as :func:`third_body_rates`.
 
     Returns
@@ -171,8 +172,8 @@ def tidal_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, body_positions_m: dic
     () or (n,) ``a_osc - a_mean``, m.
     """
     if mu_m3ps2 is None:
-        from sim.forces.third_body import MU_M3PS2 as mu_m3ps2
-    m, single = _as2d(mean_ns, "mean_ns", 6)
+        mu_m3ps2 = MU_M3PS2
+    m, single = _as2d(mean_nonsingular, "mean_nonsingular", 6)
     r, _ = _as2d(r_m, "r_m", 3)
     n = m.shape[0]
     r = np.broadcast_to(r, (n, 3))
@@ -189,13 +190,13 @@ def tidal_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, body_positions_m: dic
     return out[0] if single else out
 
 
-def third_body_rates(mean_ns: np.ndarray, body_positions_m: dict[str, np.ndarray], earth: EarthModel,
+def third_body_rates(mean_nonsingular: np.ndarray, body_positions_m: dict[str, np.ndarray], earth: EarthModel,
                      mu_m3ps2: dict[str, float] | None = None) -> np.ndarray:
     """Orbit-averaged rates of the mean elements caused by third bodies (see the module docstring).
 
     Parameters
     ----------
-    mean_ns : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)`` in keepsim's inertial frame.
+    mean_nonsingular : (6,) or (n, 6) mean ``(a_m, ex, ey, i_rad, raan_rad, alpha_rad)`` in keepsim's inertial frame.
     body_positions_m : ``{name: (3,) or (n, 3)}`` geocentric inertial positions of the bodies, m
         (:func:`sim.forces.third_body.position_m`), held fixed over the orbit.
     earth : Earth constants (``mu_m3ps2``).
@@ -210,15 +211,15 @@ def third_body_rates(mean_ns: np.ndarray, body_positions_m: dict[str, np.ndarray
     Example
     -------
     >>> import numpy as np
-    >>> from sim.constants import EarthModel
+    >>> from sim.core.constants import EarthModel
     >>> m = np.array([6378137.0 + 700e3, 0.0, 0.0, np.radians(98.0), 0.0, 0.0])
     >>> rates = third_body_rates(m, {"sun": np.array([1.496e11, 0.0, 0.0])}, EarthModel())
     >>> rates.shape
     (6,)
     """
     if mu_m3ps2 is None:
-        from sim.forces.third_body import MU_M3PS2 as mu_m3ps2
-    m, single = _as2d(mean_ns, "mean_ns", 6)
+        mu_m3ps2 = MU_M3PS2
+    m, single = _as2d(mean_nonsingular, "mean_nonsingular", 6)
     n = m.shape[0]
     out = np.zeros((n, 6))
     if n == 0:

@@ -39,8 +39,11 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 
-from sim.constants import EarthModel
+from sim.core.constants import EarthModel
+from sim.forces import srp as srp_model
+from sim.forces import third_body as tb
 from sim.forces.gravity import gravity_expr
+from sim.forces.third_body import ROTATION_PARS, check_bodies
 
 BASE_STATE = ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")
 DENSITY_PARS = ("h_ref_m", "rho_c0", "rho_c1_per_m", "rho_c2_per_m2")
@@ -75,8 +78,6 @@ class Dynamics:
     srp: bool = False
 
     def __post_init__(self) -> None:
-        from sim.forces.third_body import check_bodies
-
         object.__setattr__(self, "third_body", check_bodies(tuple(self.third_body)))
 
     @property
@@ -101,7 +102,6 @@ class Dynamics:
         """The trailing parameters of the time-dependent terms (empty without third bodies and SRP)."""
         if not self.ephemeris:
             return ()
-        from sim.forces.third_body import ROTATION_PARS
 
         srp = (("cr_area_m2",) if self.thrust else ("cr_area_over_mass_m2pkg",)) if self.srp else ()
         return (EPHEMERIS_TIME_PAR,) + ROTATION_PARS + srp
@@ -115,8 +115,6 @@ class Dynamics:
         fields = (e.mu_m3ps2, e.re_m, e.j2, sorted(e.zonals.items()), e.rotation_radps, e.flattening,
                   e.earth_shape, self.drag, self.thrust, self.drag_dv)
         if self.ephemeris:  # the series' truncation is read when the expressions are built: part of the code
-            from sim.forces import srp as srp_model
-            from sim.forces import third_body as tb
 
             fields += (self.third_body, self.srp, tb.VSOP_THRESHOLD, tb.ELP_THRESHOLD, srp_model.SHADOW_WIDTH,
                        srp_model.EDGE_EVENT)
@@ -205,8 +203,6 @@ class Dynamics:
         shadow monitor's right-hand side and the step-cutting event expressions (None and [] without SRP)."""
         import heyoka as hy
 
-        from sim.forces import srp as srp_model
-        from sim.forces import third_body as tb
 
         p = {n: hy.par[i] for i, n in enumerate(self.par_names)}
         t_tt = p[EPHEMERIS_TIME_PAR] + hy.time

@@ -9,7 +9,7 @@ caller of :func:`propagate_fleet` packs the lanes' clocks with :func:`pack_ephem
 Example
 -------
 >>> import numpy as np
->>> from sim.constants import EarthModel
+>>> from sim.core.constants import EarthModel
 >>> from sim.propagation.fleet import ForceModel, propagate_states
 >>> a = 6378137.0 + 550e3; v = np.sqrt(3.986004418e14 / a)
 >>> traj = propagate_states(ForceModel(EarthModel(), None), np.array([[a, 0, 0, 0, v, 0]]),
@@ -24,9 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.constants import G0_MPS2, EarthModel
-from sim.elements import cartesian_to_nonsingular
-from sim.forces.atmosphere.base import Atmosphere, LocalFit
+from sim.core.constants import G0_MPS2, EarthModel
+from sim.core.time import j2000_tt_s
+from sim.forces.atmosphere import Atmosphere, LocalFit
+from sim.forces.third_body import check_bodies, inertial_rotation
+from sim.kernels.elements import cartesian_to_nonsingular
 from sim.propagation.dynamics import Dynamics
 from sim.propagation.numerical import DEFAULT_TOL, STATUS_OK, propagate_fleet
 
@@ -57,8 +59,6 @@ class ForceModel:
     epoch: np.datetime64 | None = None
 
     def __post_init__(self) -> None:
-        from sim.forces.third_body import check_bodies
-
         object.__setattr__(self, "third_body", check_bodies(tuple(self.third_body)))
         if (self.third_body or self.srp) and self.epoch is None:
             raise ValueError("epoch: a force model with third bodies or SRP needs the UTC epoch of its time 0")
@@ -174,8 +174,6 @@ def pack_ephemeris_pars(force: ForceModel, t0_s, srp_coef=None) -> np.ndarray:
         raise ValueError(f"t0_s: expected a scalar or an (n,) array of seconds, got shape {t0.shape}")
     if not force.ephemeris:
         return np.zeros((t0.size, 0))
-    from sim.forces.third_body import inertial_rotation
-    from sim.time import j2000_tt_s
 
     cols = [j2000_tt_s(force.epoch) + t0, np.broadcast_to(inertial_rotation(force.epoch).reshape(1, 9), (t0.size, 9))]
     if force.srp:

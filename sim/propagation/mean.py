@@ -1,9 +1,9 @@
 """Semi-analytic mean-element propagation of many satellites at once (zonal secular rates, drag, lunisolar, SRP).
 
 The state of each satellite is its mean near-circular element set ``(a_m, ex, ey, i_rad, raan_rad,
-alpha_rad)`` (:mod:`sim.mean_elements`; alpha = argp + M). Its rate is
+alpha_rad)`` (:mod:`sim.kernels.mean_elements`; alpha = argp + M). Its rate is
 
-- the zonal secular rates of :func:`sim.mean_elements.secular_rates` (first-order J2 exact in e, the
+- the zonal secular rates of :func:`sim.kernels.mean_elements.secular_rates` (first-order J2 exact in e, the
   J2^2 terms for raan, the eccentricity-vector rotation and alpha, and the Eckstein–Hechler J3..J6
   terms if ``earth.zonals`` is set); plus
 - the orbit-averaged drag rates of :func:`drag_rates`: the Gauss variational equations
@@ -67,7 +67,7 @@ is 12 km of along-track drift in 90 days. A mean state made from an osculating o
 that offset. With it, against the numerical heyoka run (700 km SSO near noon, J2 + Sun + Moon + SRP at
 0.013 m^2/kg, converted to mean elements every 6 h): the 90-day effect of those forces on the phase (9.9
 km) is followed within 10 m, on i within 0.02 %, on raan within 0.2 %, on the e-vector (2.3e-5) within
-the J2 theory's conversion noise (6e-7) (``tests/test_averaged_third_body.py``); over one year (35.4 km of
+the J2 theory's conversion noise (6e-7) (``tests/propagation/test_averaged_third_body.py``); over one year (35.4 km of
 phase) within 0.4 km, i 0.13 %, raan 0.7 %. Without SRP the 1-year phase effect (40.6 km) is within 40 m.
 
 A satellite whose ``|da|`` over a step would exceed ``MAX_DA_PER_STEP_M`` (near reentry) takes that step
@@ -86,7 +86,7 @@ the e-vector by < 3e-7 and alpha by < 1e-4 rad over that year.
 Example
 -------
 >>> import numpy as np
->>> from sim.constants import EarthModel
+>>> from sim.core.constants import EarthModel
 >>> from sim.forces.atmosphere import ExponentialAtmosphere
 >>> from sim.propagation.mean import propagate_mean
 >>> atm = ExponentialAtmosphere(3.614e-13, 700e3, 88667.0)
@@ -102,8 +102,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.constants import DAY_S, EarthModel
-from sim.mean_elements import MAX_ECCENTRICITY
+from sim.core.constants import DAY_S, EarthModel
+from sim.forces.third_body import check_bodies, position_m
+from sim.kernels.mean_elements import MAX_ECCENTRICITY
 from sim.propagation.averaged_rates import (
     DEFAULT_NODES,
     MAX_NODES,
@@ -188,7 +189,6 @@ class MeanTrajectory:
 
 def _validate_extra(n, third_body, epoch, cr_area_over_mass_m2pkg):
     """Third bodies (checked names, in :data:`sim.forces.third_body.BODIES` order) and C_R A/m ((n,) or None)."""
-    from sim.forces.third_body import check_bodies
 
     bodies = check_bodies(third_body)
     cr = None
@@ -247,12 +247,12 @@ def _validate(m, t_out, b, earth, step_s, floor_m, t0_s, n_nodes, atmosphere):
     finite = np.all(np.isfinite(m), axis=1)
     e = np.hypot(m[finite, 1], m[finite, 2])
     if np.any(e >= MAX_ECCENTRICITY):
-        raise ValueError(f"mean_ns0: eccentricity must be < {MAX_ECCENTRICITY}, got max {e.max()}")
+        raise ValueError(f"mean_nonsingular0: eccentricity must be < {MAX_ECCENTRICITY}, got max {e.max()}")
     if np.any(m[finite, 0] <= earth.re_m):
-        raise ValueError(f"mean_ns0: semi-major axis must exceed Re = {earth.re_m} m")
+        raise ValueError(f"mean_nonsingular0: semi-major axis must exceed Re = {earth.re_m} m")
 
 
-def osculating_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, t_s: float, earth: EarthModel,
+def osculating_a_offset_m(r_m: np.ndarray, mean_nonsingular: np.ndarray, t_s: float, earth: EarthModel,
                           third_body: tuple[str, ...] = (), epoch=None, cr_area_over_mass_m2pkg=None) -> np.ndarray:
     """Osculating minus mean semi-major axis from the third bodies and SRP (the J2 part is the mean-element
     theory's), m: :func:`sim.propagation.averaged_third_body.tidal_a_offset_m` plus
@@ -264,7 +264,7 @@ def osculating_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, t_s: float, eart
 
     Parameters
     ----------
-    r_m : (n, 3) or (3,) inertial positions, m, of the osculating states that ``mean_ns`` (same shape
+    r_m : (n, 3) or (3,) inertial positions, m, of the osculating states that ``mean_nonsingular`` (same shape
         (n, 6) or (6,)) were made from, at ``t_s`` seconds after ``epoch``.
     earth, third_body, epoch, cr_area_over_mass_m2pkg : as :func:`propagate_mean`.
 
@@ -272,14 +272,13 @@ def osculating_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, t_s: float, eart
     -------
     (n,) or () ``a_osc - a_mean``, m (zeros without third bodies and SRP).
     """
-    m = np.asarray(mean_ns, dtype=float)
+    m = np.asarray(mean_nonsingular, dtype=float)
     n = np.atleast_2d(m).shape[0]
     bodies, epoch, cr = _validate_extra(n, third_body, epoch, cr_area_over_mass_m2pkg)
     out = np.zeros(m.shape[:-1])
     needed = set(bodies) | ({"sun"} if cr is not None else set())
     if not needed:
         return out
-    from sim.forces.third_body import position_m
 
     pos = {b: position_m(b, epoch, float(t_s)) for b in needed}
     if bodies:
@@ -289,7 +288,7 @@ def osculating_a_offset_m(r_m: np.ndarray, mean_ns: np.ndarray, t_s: float, eart
     return out
 
 
-def propagate_mean(mean_ns0: np.ndarray, t_out_s: np.ndarray, earth: EarthModel, ballistic_m2pkg=0.0,
+def propagate_mean(mean_nonsingular0: np.ndarray, t_out_s: np.ndarray, earth: EarthModel, ballistic_m2pkg=0.0,
                    atmosphere=None, step_s: float | None = None,
                    floor_altitude_m: float = DEFAULT_FLOOR_M, t0_s: float = 0.0,
                    n_nodes: int | None = DEFAULT_NODES, third_body: tuple[str, ...] = (), epoch=None,
@@ -298,7 +297,7 @@ def propagate_mean(mean_ns0: np.ndarray, t_out_s: np.ndarray, earth: EarthModel,
 
     Parameters
     ----------
-    mean_ns0 : (n, 6) or (6,) mean elements at ``t0_s`` (m, -, -, rad, rad, rad), e < 0.1.
+    mean_nonsingular0 : (n, 6) or (6,) mean elements at ``t0_s`` (m, -, -, rad, rad, rad), e < 0.1.
     t_out_s : (k,) non-decreasing output times >= ``t0_s``, s.
     earth : Earth constants (zonals in ``earth.zonals`` switch on the J3..J6 secular terms).
     ballistic_m2pkg : (n,) or scalar ``C_D A / m``, m^2/kg (ignored when ``atmosphere`` is None).
@@ -308,7 +307,7 @@ def propagate_mean(mean_ns0: np.ndarray, t_out_s: np.ndarray, earth: EarthModel,
         ``TIME_VARYING_STEP_S`` (1 day) for a model whose fits expire (solar activity, NRLMSIS; a model without
         ``local_fit`` counts as static), ``MOON_STEP_S``, ``SUN_STEP_S``, ``SRP_STEP_S``.
     floor_altitude_m : mean perigee altitude below which a satellite is flagged decayed, m.
-    t0_s : epoch of ``mean_ns0``, s since the scenario epoch.
+    t0_s : epoch of ``mean_nonsingular0``, s since the scenario epoch.
     n_nodes : nodes of the drag orbit average (>= 4), or None (automatic, see :mod:`sim.propagation.averaged_rates`).
     third_body : bodies whose averaged tidal rates are added, any of :data:`sim.forces.third_body.BODIES`
         (:func:`sim.propagation.averaged_third_body.third_body_rates`).
@@ -321,7 +320,7 @@ def propagate_mean(mean_ns0: np.ndarray, t_out_s: np.ndarray, earth: EarthModel,
     -------
     :class:`MeanTrajectory` with ``elements`` of shape (n, k, 6) (a (6,) input still gives n = 1).
     """
-    m0, _ = _as2d(mean_ns0, "mean_ns0")
+    m0, _ = _as2d(mean_nonsingular0, "mean_nonsingular0")
     t_out = np.asarray(t_out_s, dtype=float)
     n = m0.shape[0]
     b = np.asarray(ballistic_m2pkg, dtype=float)

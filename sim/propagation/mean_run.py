@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.constants import EarthModel
-from sim.mean_elements import secular_rates
+from sim.core.constants import EarthModel
+from sim.forces.third_body import position_m
+from sim.kernels.mean_elements import secular_rates
 from sim.propagation.averaged_rates import (
     _auto_nodes,
     _excursions_m,
@@ -277,8 +278,6 @@ class _Ephemeris:
         self.cache: dict[float, dict[str, np.ndarray]] = {}
 
     def prefetch(self, t_s):
-        from sim.forces.third_body import position_m
-
         t = np.unique(np.asarray(t_s, dtype=float))
         t = t[[float(x) not in self.cache for x in t]]
         if t.size == 0:

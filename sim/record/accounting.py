@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.constants import DAY_S
+from sim.core.constants import DAY_S
 
 #: node angle per second of local time of the ascending node (rad/s)
 LTAN_TO_NODE_RADPS = 2.0 * np.pi / DAY_S

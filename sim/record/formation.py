@@ -10,27 +10,28 @@ Columns (one row per pair and sample time, long format; the first eleven are
 ==================================  ==========================================================================
 ``t_ns``, ``chief``, ``deputy``     sample time (ns since the epoch) and the pair
 ``r_rtn_r_m, r_rtn_t_m, r_rtn_n_m`` deputy position in the chief's RTN frame, from the osculating states
-                                    (:func:`sim.frames.relative_rtn`), m
-``de_x_m, de_y_m, di_x_m, di_y_m``  ``a_c`` times the mean relative e and i vectors (:func:`sim.roe.roe_from_mean`)
+                                    (:func:`sim.kernels.frames.relative_rtn`), m
+``de_x_m, de_y_m, di_x_m, di_y_m``  ``a_c`` times the mean relative e and i vectors
+                                    (:func:`sim.kernels.roe.roe_from_mean`)
 ``rn_sep_m``                        minimum radial-normal separation over the next orbit, m: the linear
-                                    relative orbit (:func:`sim.roe.rtn_matrix`) through the osculating
+                                    relative orbit (:func:`sim.kernels.roe.rtn_matrix`) through the osculating
                                     relative state, ``da`` included (:func:`orbit_min_rn_separation_m`)
 ``rn_limit_m``                      the separation limit, m (only when one is given)
 ``rn_now_m``                        instantaneous ``hypot(R, N)`` of the osculating relative position, m
 ``distance_m``                      instantaneous 3-D separation, m
 ``da_m``, ``dlambda_m``             ``a_c da`` and ``a_c dlambda`` from the mean elements, m
 ``ei_angle_deg``                    angle between the mean relative e and i vectors, deg
-``rn_sep_mean_m``                   :func:`sim.roe.min_rn_separation_m` of the mean ROE (``da`` ignored), m
+``rn_sep_mean_m``                   :func:`sim.kernels.roe.min_rn_separation_m` of the mean ROE (``da`` ignored), m
 ``target_*_m`` (optional)           ``target_r_m, target_t_m, target_n_m``: the relative RTN position that the
                                     pair's target ROE imply at the chief's mean argument of latitude
-                                    (:func:`sim.roe.rtn_from_roe`), m
+                                    (:func:`sim.kernels.roe.rtn_from_roe`), m
 ==================================  ==========================================================================
 
 Examples
 --------
 >>> import numpy as np, pandas as pd
->>> from sim.constants import DEFAULT_EARTH
->>> from sim.mean_elements import mean_to_cartesian
+>>> from sim.core.constants import DEFAULT_EARTH
+>>> from sim.kernels.mean_elements import mean_to_cartesian
 >>> chief = np.array([6892945.0, 0.0, 0.0, np.deg2rad(97.44), 0.0, 0.0])
 >>> deputy = chief + np.array([0.0, 0.0, 300.0 / chief[0], 0.0, 0.0, 0.0])
 >>> rows = []
@@ -49,10 +50,11 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 import pandas as pd
 
-from sim.constants import DEFAULT_EARTH, EarthModel
-from sim.elements import cartesian_to_nonsingular
-from sim.frames import relative_rtn
-from sim.roe import ei_angle_rad, min_rn_separation_m, roe_from_mean, roe_from_rtn, rtn_from_roe
+from sim.core.constants import DEFAULT_EARTH, EarthModel
+from sim.kernels.elements import cartesian_to_nonsingular
+from sim.kernels.frames import relative_rtn
+from sim.kernels.mean_elements import cartesian_to_mean
+from sim.kernels.roe import ei_angle_rad, min_rn_separation_m, roe_from_mean, roe_from_rtn, rtn_from_roe
 
 __all__ = ["MEAN_COLUMNS", "STATE_COLUMNS", "formation_table", "orbit_min_rn_separation_m", "pairs_from_scenario"]
 
@@ -65,13 +67,13 @@ RN_GRID_POINTS = 360
 def orbit_min_rn_separation_m(roe: np.ndarray, a_m, n_grid: int = RN_GRID_POINTS) -> np.ndarray:
     """Minimum over one orbit of the radial-normal separation of the linear relative orbit, m: (...,).
 
-    With the rows of :func:`sim.roe.rtn_matrix` (chief argument of latitude ``u``)::
+    With the rows of :func:`sim.kernels.roe.rtn_matrix` (chief argument of latitude ``u``)::
 
         R(u) / a = da - dex cos u - dey sin u,     N(u) / a = dix sin u - diy cos u
 
     ``min_u hypot(R, N)`` is searched on ``n_grid`` points, then on a 32 times finer grid around the best
     one, and refined by a parabola there (error < 1 mm for 1 km amplitudes, zero crossings included).
-    Unlike :func:`sim.roe.min_rn_separation_m` it keeps ``da`` (a radial offset that shrinks the
+    Unlike :func:`sim.kernels.roe.min_rn_separation_m` it keeps ``da`` (a radial offset that shrinks the
     separation on one side); for ``da = 0`` the two agree (checked in the tests).
 
     Parameters
@@ -137,11 +139,11 @@ def formation_table(samples: pd.DataFrame, pairs: Iterable, earth: EarthModel = 
     ----------
     samples : the run's samples (``t_ns``, ``sat_id``, :data:`STATE_COLUMNS`; :data:`MEAN_COLUMNS` if
         present, else the mean elements are computed from the states with
-        :func:`sim.mean_elements.cartesian_to_mean`).
+        :func:`sim.kernels.mean_elements.cartesian_to_mean`).
     pairs : ``(chief, deputy)`` id pairs (or mappings with those keys).
     earth : the run's Earth model (``mu`` for the RTN scaling; the mean theory when mean columns are absent).
     limit_m : radial-normal separation limit, m: adds a constant ``rn_limit_m`` column.
-    targets : optional ``{(chief, deputy): roe}`` target ROE ``(6,)`` (dimensionless, :mod:`sim.roe` order):
+    targets : optional ``{(chief, deputy): roe}`` target ROE ``(6,)`` (dimensionless, :mod:`sim.kernels.roe` order):
         adds ``target_r_m, target_t_m, target_n_m``.
 
     Returns
@@ -165,8 +167,6 @@ def formation_table(samples: pd.DataFrame, pairs: Iterable, earth: EarthModel = 
         if has_mean:
             mc, md = c.loc[t, list(MEAN_COLUMNS)].to_numpy(float), d.loc[t, list(MEAN_COLUMNS)].to_numpy(float)
         else:
-            from sim.mean_elements import cartesian_to_mean
-
             mc, md = cartesian_to_mean(sc, earth), cartesian_to_mean(sd, earth)
         frames.append(_pair_frame(np.asarray(t, dtype=np.int64), chief, deputy, sc, sd, mc, md, earth, limit_m,
                                   None if targets is None else targets.get((chief, deputy))))

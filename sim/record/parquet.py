@@ -23,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from sim.fleet import STATUS_NAMES
+from sim.engine import STATUS_NAMES
 
 TABLES = ("samples", "manoeuvres", "events")
 #: Suffix of a final table written but not committed yet (see the module docstring).

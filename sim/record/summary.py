@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from sim.constants import JULIAN_YEAR_S, EarthModel
-from sim.fleet import REENTERED
+from sim.core.constants import JULIAN_YEAR_S, EarthModel
+from sim.engine import REENTERED
 from sim.record import accounting as acc
 
 

@@ -10,7 +10,7 @@ refreshed by the engine whenever the satellite leaves the range the fit was made
 inputs change (solar activity, day of year). For the exponential model the fit is exact
 (c2 = 0). For tabulated and NRLMSIS models the fit error over a near-circular orbit's altitude span
 is a fraction of a per cent for NRLMSIS profiles; across the kinks of the Vallado table it reaches
-1-3 % below 250 km (see ``tests/test_atmosphere.py``).
+1-3 % below 250 km (see ``tests/forces/test_atmosphere.py``).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ Accepted specs (keys carry their unit; every key not listed is an error)::
         ("ap": constant Ap; or "ap_min"/"ap_max": Ap following the cycle shape)
 
 Relative table paths are resolved against ``base_dir`` (the scenario file's folder) when given,
-else the working directory. Errors are :class:`sim.errors.ConfigError` (a ``ValueError``) with one
+else the working directory. Errors are :class:`sim.core.errors.ConfigError` (a ``ValueError``) with one
 line naming the field path, the unit and the value,
 ``drag.atmosphere.rho0_kgpm3: must be > 0 kg/m^3, got -1``, prefixed by ``source_name: `` when a
 source name other than the default ``<input>`` is given. Errors inside a table file name the
@@ -39,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.errors import ConfigError
+from sim.core.errors import ConfigError
+from sim.core.time import parse_epoch_utc
 from sim.forces.atmosphere.base import Atmosphere
 from sim.forces.atmosphere.exponential import ExponentialAtmosphere
 from sim.forces.atmosphere.nrlmsis import MSIS_VERSIONS, NrlmsisAtmosphere
@@ -57,7 +58,6 @@ from sim.forces.solar_activity import (
     SolarCycleActivity,
     TableSolarActivity,
 )
-from sim.time import parse_epoch_utc
 
 _NRLMSIS_CONSTANT_KEYS = ("f107_sfu", "f107a_sfu", "ap")
 #: The source name that adds no prefix to messages.

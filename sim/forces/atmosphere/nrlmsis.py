@@ -25,7 +25,7 @@ for thousands of satellites at once, so the 3-D model is reduced to a 1-D profil
    the interval (``LocalFit.t_valid_until_s``).
 
 Accuracy (measured with pymsis 0.13, NRLMSIS 2.1, on 1 Mar, 21 Jun, 23 Sep and 21 Dec 2026,
-F10.7 = 70/150/250 sfu, every 90 min of the day; ``tests/test_atmosphere.py`` checks 2 %):
+F10.7 = 70/150/250 sfu, every 90 min of the day; ``tests/forces/test_atmosphere.py`` checks 2 %):
 
 - fit vs the direct horizontal mean at the same instant, 100 km shells 350-1050 km: <= 1.2 %
   (profile alone: <= 1.05 %); 200-250 km: <= 0.3 %. A 300-800 km span: 6.8 % (one quadratic
@@ -57,7 +57,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.constants import DAY_S
+from sim.core.constants import DAY_S
 from sim.forces.atmosphere.base import LocalFit, fit_log_density
 from sim.forces.solar_activity import SolarActivitySource, next_change_s
 

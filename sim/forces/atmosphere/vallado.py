@@ -11,13 +11,13 @@ against four independent published transcriptions of it, and against the table's
 consistency: each band's nominal density matches the previous band extrapolated to its base
 within 1e-4 relative (0.14 % at 25 km). That check is what pins, for example, the 700 km density
 at 3.614e-14 kg/m^3 (1.454e-13 exp(-100/71.835) = 3.6140e-14); 3.614e-13 would be a tenfold jump.
-``tests/test_atmosphere.py`` repeats the check.
+``tests/forces/test_atmosphere.py`` repeats the check.
 
 The local fit is the shared least-squares quadratic in ln(rho)
 (:func:`sim.forces.atmosphere.base.fit_log_density`). Inside one band ln(rho) is linear, so the
 fit is exact (to rounding, 1e-12 relative). Across a band boundary ln(rho) has a kink (the scale
 height jumps) which no quadratic follows; the worst density error of the fit over a span centred
-on a boundary (boundary altitudes in km) is (measured in ``tests/test_atmosphere.py``)
+on a boundary (boundary altitudes in km) is (measured in ``tests/forces/test_atmosphere.py``)
 
     ============  ===============  ================  ===============
     span          boundary >= 300  boundary 180-250  boundary <= 150

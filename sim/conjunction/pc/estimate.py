@@ -1,0 +1,55 @@
+"""Pc of conjunction(s) from inertial states: the encounter plane, then one estimator (Foster, Chan, MC)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sim.conjunction.pc.chan import pc_chan_2d
+from sim.conjunction.pc.encounter import EncounterPlane, encounter_plane
+from sim.conjunction.pc.foster import pc_foster_2d
+from sim.conjunction.pc.monte_carlo import McResult, pc_monte_carlo_2d
+from sim.conjunction.pc.plane import Pc2D, PcStatus
+
+__all__ = ["PcResult", "probability_of_collision"]
+
+
+@dataclass(frozen=True, eq=False)
+class PcResult:
+    """Pc of conjunction(s) from states: ``plane`` geometry, ``estimate`` (Pc2D or McResult)."""
+
+    method: str
+    plane: EncounterPlane
+    estimate: Pc2D | McResult
+
+    @property
+    def pc(self):
+        return self.estimate.pc
+
+
+_METHODS = ("foster", "chan", "montecarlo")
+
+
+def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m, *, method: str = "foster",
+                             miss: str = "given", rng=None, n_samples: int = 1_000_000,
+                             rtol: float = 1e-10) -> PcResult:
+    """2-D Pc from inertial states and covariances (``(3,)`` or ``(n, 3)``; covariances 3x3 or 6x6).
+
+    ``method`` is ``"foster"`` (default), ``"chan"`` or ``"montecarlo"`` (one conjunction only).
+    """
+    if method not in _METHODS:
+        raise ValueError(f"method: expected one of {', '.join(_METHODS)}, got {method!r}")
+    plane = encounter_plane(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, miss=miss)
+    if method == "montecarlo":
+        if plane.miss_xz_m.ndim != 1:
+            raise ValueError("method: 'montecarlo' takes one conjunction ((3,) states)")
+        if plane.relative_speed_mps == 0:
+            nan = float("nan")
+            est = McResult(nan, nan, nan, 0, 0, 0.95, int(PcStatus.ZERO_RELATIVE_VELOCITY))
+        else:
+            est = pc_monte_carlo_2d(plane.miss_xz_m, plane.cov_xz_m2, hbr_m, n_samples=n_samples, rng=rng)
+    elif method == "chan":
+        est = pc_chan_2d(plane.miss_xz_m, plane.cov_xz_m2, hbr_m, relative_speed_mps=plane.relative_speed_mps)
+    else:
+        est = pc_foster_2d(plane.miss_xz_m, plane.cov_xz_m2, hbr_m,
+                           relative_speed_mps=plane.relative_speed_mps, rtol=rtol)
+    return PcResult(method, plane, est)

@@ -1,0 +1,147 @@
+"""Building blocks of the declared scenario format: key-name unit suffixes, :class:`Field`, :class:`Section`.
+
+A :class:`Field` is one key (its type, unit suffix, range, default and doc); a :class:`Section` is one
+TOML table of fields with its cross-field *checks* (``check(v, ctx) -> [(si_key, message)]``, see
+:mod:`sim.io.schema.fields`). The tables themselves are declared in :mod:`sim.io.schema.fields`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A key-name unit suffix: the SI suffix of its twin, the factor to SI, the label in messages."""
+
+    si: str
+    to_si: float
+    label: str
+
+
+UNITS: dict[str, Unit] = {
+    "m": Unit("m", 1.0, "m"), "km": Unit("m", 1e3, "km"),
+    "rad": Unit("rad", 1.0, "rad"), "deg": Unit("rad", math.pi / 180.0, "deg"),
+    "s": Unit("s", 1.0, "s"), "h": Unit("s", 3600.0, "h"), "days": Unit("s", 86400.0, "days"),
+    "kg": Unit("kg", 1.0, "kg"), "m2": Unit("m2", 1.0, "m^2"), "kgpm3": Unit("kgpm3", 1.0, "kg/m^3"),
+    "n": Unit("n", 1.0, "N"), "mps": Unit("mps", 1.0, "m/s"), "kmps": Unit("mps", 1e3, "km/s"),
+    "radps": Unit("radps", 1.0, "rad/s"), "m3ps2": Unit("m3ps2", 1.0, "m^3/s^2"),
+    "sfu": Unit("sfu", 1.0, "sfu"), "frac": Unit("frac", 1.0, "fraction"),
+}
+NO_UNIT = Unit("", 1.0, "")
+
+
+def split_unit(key: str) -> tuple[str, str]:
+    """``"altitude_km" -> ("altitude", "km")``; ``("e", "")`` for a dimensionless key."""
+    base, _, suffix = key.rpartition("_")
+    return (base, suffix) if base and suffix in UNITS else (key, "")
+
+
+def unit_of(key: str) -> Unit:
+    """The :class:`Unit` of a key name (:data:`NO_UNIT` when it has no unit suffix)."""
+    return UNITS.get(split_unit(key)[1], NO_UNIT)
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+#: Default of a key that must be given (when its ``when`` condition holds).
+REQUIRED: Any = _Required()
+
+KINDS = ("float", "int", "bool", "str", "epoch", "path", "floats", "strs")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a section.
+
+    Attributes
+    ----------
+    key : the key as documented, unit suffix included (``"altitude_km"``).
+    kind : ``float`` (int or float), ``int``, ``bool``, ``str``, ``epoch`` (ISO-8601 UTC string or
+        TOML date-time), ``path`` (relative to the scenario file; must exist), ``floats`` (array of
+        numbers, ``length`` long), ``strs`` (array of strings).
+    doc : one-line description for the reference.
+    default : a value in the declared unit, ``None`` (optional, absent stays ``None``) or
+        :data:`REQUIRED`.
+    gt, ge, lt, le : bounds in the declared unit (each element for ``floats``).
+    choices : allowed values of a ``str`` (or each element of ``strs``).
+    when : ``((key, (values...)), ...)``: the key only applies when every listed earlier key of the same
+        section has one of the values; it is rejected otherwise. A key may be declared twice with
+        disjoint conditions (a different default per kind).
+    """
+
+    key: str
+    kind: str
+    doc: str
+    default: Any = None
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    choices: tuple = ()
+    length: int | None = None
+    when: tuple = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"Field {self.key}: kind must be one of {KINDS}, got {self.kind!r}")
+
+    @property
+    def unit(self) -> Unit:
+        return unit_of(self.key)
+
+    @property
+    def si_key(self) -> str:
+        """The key under which the SI value is stored (``altitude_m``)."""
+        base, suffix = split_unit(self.key)
+        return f"{base}_{UNITS[suffix].si}" if suffix else self.key
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """Names accepted in a file: the declared key and, if different, its SI twin."""
+        return (self.key,) if self.si_key == self.key else (self.key, self.si_key)
+
+
+@dataclass(frozen=True)
+class Section:
+    """One section of the file.
+
+    Attributes
+    ----------
+    name : the TOML table name.
+    doc : one-line description.
+    fields : its keys.
+    array : ``[[name]]`` (array of tables) rather than ``[name]``.
+    required : the section must be present.
+    inherit : name of a section whose every key may be overridden here (defaults: its values).
+    one_of : ``((keys, required), ...)``: at most one of ``keys`` may be given (exactly one if required).
+    checks : cross-field checks, see the module docstring.
+    prepare : ``prepare(raw) -> raw`` run before the fields (infer a key from the others).
+    finish : ``finish(v, ctx)`` run after the checks, may rewrite SI values (``altitude -> a``).
+    open_tables : sub-tables are kept as raw tables rather than rejected as unknown keys.
+    """
+
+    name: str
+    doc: str
+    fields: tuple[Field, ...]
+    array: bool = False
+    required: bool = False
+    inherit: str | None = None
+    one_of: tuple = ()
+    checks: tuple[Callable, ...] = ()
+    prepare: Callable | None = None
+    finish: Callable | None = None
+    open_tables: bool = False
+
+    def field_for(self, key: str) -> Field | None:
+        """The first declared field that accepts ``key`` (either twin)."""
+        for f in self.fields:
+            if key in f.input_keys:
+                return f
+        return None

@@ -1,0 +1,357 @@
+"""``keepsim revisit CASE.toml --out DIR``: plan a plane rotation to fly over a ground point, fly it, measure.
+
+The job reads one case (a near-circular satellite with a thruster, a ground point, the Earth model), runs
+Veselovskiy's planner (:mod:`policies.plane_rotation.policy`) in its central-field and J2 versions with the first
+and second switch-on approximations, executes each plan in the numerical propagator with full J2 (coast,
+constant thrust along ``+-(r x v)/|r x v|`` with mass flow ``F / (Isp g0)``, coast), and measures the miss:
+the ground distance (sphere of radius ``re_m``) between the target and the sub-satellite point at closest
+approach on the targeted pass, found by Brent's method on short propagations about the closest output of
+a 2 s grid. It writes ``DIR/revisit.json``::
+
+    {"cases": [{"field", "approximation", "t_on_s", "t_off_s", "thrust_sign", "burn_s", "propellant_kg",
+                "dv_mps", "delta_i_deg", "delta_raan_deg", "miss_km", "t_closest_s",
+                "planner_miss_km"}, ...],
+     "impulsive_dv_mps", "impulsive_t_s"}
+
+Times are seconds from the case epoch, at which the Earth-fixed and inertial frames coincide. Case file::
+
+    [satellite]            epoch_utc, a_km, e, i_deg, raan_deg, u_deg (argument of latitude),
+                           argp_deg (optional, 0), mass_kg, thrust_n, isp_s
+    [target]               lat_deg (geocentric), lon_deg (east), revolutions,
+                           pass (optional: "auto", "ascending", "descending")
+    [model]   (optional)   mu_m3ps2, re_m, j2, earth_rotation_radps
+    [planner] (optional)   lead_angle_deg (90), iterations (1)
+
+Bad input raises :class:`sim.core.errors.ScenarioError` with one ``file:line: field: message (unit)`` per problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from policies.plane_rotation import PlanError, PlannerOptions, RevisitProblem, impulsive_optimum, plan_revisit
+from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS, G0_MPS2, EarthModel
+from sim.core.errors import KeepsimError, ScenarioError
+from sim.core.time import parse_epoch_utc
+from sim.io.text import TextFileError, read_utf8
+from sim.io.tomlpos import TomlLocator
+from sim.jobs.progress import Progress
+from sim.kernels.elements import cartesian_to_keplerian, nonsingular_to_cartesian, wrap_pi
+from sim.kernels.frames import eci_to_ecef
+from sim.propagation.fleet import ConstantThrust, ForceModel, propagate_states
+
+#: Lowest accepted altitude of the circular orbit, km.
+MIN_ALTITUDE_KM = 100.0
+#: Output spacing of the closest-approach search, s, and its half-width about the planned encounter, s.
+SEARCH_STEP_S = 2.0
+SEARCH_HALF_WIDTH_S = 900.0
+
+# (section, key) -> (kind, unit label, lower, upper, default); None default = required
+_FIELDS = {
+    ("satellite", "epoch_utc"): ("epoch", "", None, None, None),
+    ("satellite", "a_km"): ("float", "km", None, 1e5, None),
+    ("satellite", "e"): ("float", "", 0.0, 0.05, None),
+    ("satellite", "i_deg"): ("float", "deg", 0.0, 180.0, None),
+    ("satellite", "raan_deg"): ("float", "deg", -360.0, 360.0, None),
+    ("satellite", "u_deg"): ("float", "deg", -360.0, 360.0, None),
+    ("satellite", "argp_deg"): ("float", "deg", -360.0, 360.0, 0.0),
+    ("satellite", "mass_kg"): ("float", "kg", 1e-9, None, None),
+    ("satellite", "thrust_n"): ("float", "N", 1e-9, None, None),
+    ("satellite", "isp_s"): ("float", "s", 1e-9, None, None),
+    ("target", "lat_deg"): ("float", "deg", -90.0, 90.0, None),
+    ("target", "lon_deg"): ("float", "deg", -360.0, 360.0, None),
+    ("target", "revolutions"): ("int", "", 1, 50, None),
+    ("target", "pass"): ("str", "", None, None, "auto"),
+    ("model", "mu_m3ps2"): ("float", "m^3/s^2", 1e-9, None, EARTH_MU_M3PS2),
+    ("model", "re_m"): ("float", "m", 1e-9, None, EARTH_RE_M),
+    ("model", "j2"): ("float", "", 0.0, 0.01, EARTH_J2),
+    ("model", "earth_rotation_radps"): ("float", "rad/s", 0.0, 1e-3, EARTH_ROTATION_RADPS),
+    ("planner", "lead_angle_deg"): ("float", "deg", 1.0, 359.0, 90.0),
+    ("planner", "iterations"): ("int", "", 1, 20, 1),
+}
+_REQUIRED_SECTIONS = ("satellite", "target")
+_PASSES = ("auto", "ascending", "descending")
+
+
+@dataclass(frozen=True)
+class RevisitCase:
+    """A validated case in SI: ``state_eci`` (6,) at the epoch, spacecraft, target, Earth, planner options."""
+
+    source: str
+    epoch_utc: str
+    state_eci: np.ndarray
+    mass_kg: float
+    thrust_n: float
+    isp_s: float
+    target_lat_rad: float
+    target_lon_rad: float
+    revolutions: int
+    pass_kind: str
+    earth: EarthModel
+    lead_angle_rad: float
+    iterations: int
+
+
+def _bound_text(lo, hi, unit: str) -> str:
+    u = f" ({unit})" if unit else ""
+    if lo is not None and hi is not None:
+        return f"must be in [{lo}, {hi}]{u}"
+    return f"must be >= {lo}{u}" if lo is not None else f"must be <= {hi}{u}"
+
+
+def _finite(x) -> bool:
+    """A finite float value (TOML integers beyond the float range are not)."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
+def load_case(path: str | Path) -> RevisitCase:
+    """Read and validate a revisit case file (see the module docstring); raises :class:`ScenarioError`."""
+    path = Path(path)
+    name = path.name
+
+    try:
+        text = read_utf8(path)
+    except TextFileError as exc:
+        if exc.line is None:
+            raise ScenarioError(f"{name}:1: cannot read the case file: {exc.reason}") from None
+        raise ScenarioError(f"{name}:{exc.line}: TOML syntax: not UTF-8 text (byte {exc.byte})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{name}:{getattr(exc, 'lineno', 1) or 1}: TOML syntax: {exc}") from None
+    loc = TomlLocator(text)
+    errors: list[tuple[int, str]] = []
+
+    def bad(keys: tuple, msg: str) -> None:
+        errors.append((loc.line(keys), f"{name}:{loc.line(keys)}: {'.'.join(map(str, keys))}: {msg}"))
+
+    sections = {s for s, _ in _FIELDS}
+    for sec in data:
+        if sec not in sections:
+            bad((sec,), f"unknown section (expected one of {', '.join(sorted(sections))})")
+        elif not isinstance(data[sec], dict):
+            bad((sec,), "must be a table")
+    for sec in _REQUIRED_SECTIONS:
+        if not isinstance(data.get(sec), dict):
+            bad((sec,), "missing section")
+    values: dict[tuple[str, str], object] = {}
+    for sec in sections:
+        table = data.get(sec) if isinstance(data.get(sec), dict) else {}
+        for key in table:
+            if (sec, key) not in _FIELDS:
+                known = ", ".join(k for s, k in _FIELDS if s == sec)
+                bad((sec, key), f"unknown key (expected one of {known})")
+        for (s, key), (kind, unit, lo, hi, default) in _FIELDS.items():
+            if s != sec:
+                continue
+            if key not in table:
+                if default is None and sec in _REQUIRED_SECTIONS:
+                    bad((sec, key), f"missing (required{', ' + unit if unit else ''})")
+                values[(sec, key)] = default
+                continue
+            raw = table[key]
+            values[(sec, key)] = None
+            if kind == "epoch":
+                try:
+                    if str(parse_epoch_utc(raw))[:4] != raw.strip()[:4]:  # datetime64[ns] wraps silently
+                        raise ValueError(f"must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
+                    values[(sec, key)] = raw
+                except ValueError as exc:
+                    bad((sec, key), str(exc).split(": ", 1)[-1])
+                continue
+            if kind == "str":
+                if raw not in _PASSES:
+                    bad((sec, key), f"must be one of {', '.join(_PASSES)}, got {raw!r}")
+                values[(sec, key)] = raw
+                continue
+            ok_type = (isinstance(raw, int) if kind == "int" else isinstance(raw, int | float))
+            if isinstance(raw, bool) or not ok_type or not _finite(raw):
+                bad((sec, key), f"must be a finite {'integer' if kind == 'int' else 'number'}"
+                    f"{' (' + unit + ')' if unit else ''}, got {raw!r}")
+                continue
+            if (lo is not None and raw < lo) or (hi is not None and raw > hi):
+                bad((sec, key), f"{_bound_text(lo, hi, unit)}, got {raw}")
+                continue
+            values[(sec, key)] = raw
+    v = {f"{s}.{k}": x for (s, k), x in values.items()}
+    re_m = v["model.re_m"] if v["model.re_m"] is not None else EARTH_RE_M
+    a_km = v["satellite.a_km"]
+    if isinstance(a_km, float | int) and a_km * 1e3 - re_m < MIN_ALTITUDE_KM * 1e3:
+        bad(("satellite", "a_km"), f"altitude a - re must be >= {MIN_ALTITUDE_KM} km (km), got a = {a_km}")
+    inc, lat = v["satellite.i_deg"], v["target.lat_deg"]
+    if isinstance(inc, float | int) and isinstance(lat, float | int):
+        if abs(math.sin(math.radians(lat))) > math.sin(math.radians(inc)) + 1e-12:
+            bad(("target", "lat_deg"), f"the orbit (i = {inc} deg) never reaches |latitude| {abs(lat)} (deg)")
+    if errors:
+        raise ScenarioError([m for _, m in sorted(errors, key=lambda x: x[0])])
+    earth = EarthModel(mu_m3ps2=float(v["model.mu_m3ps2"]), re_m=float(re_m), j2=float(v["model.j2"]),
+                       rotation_radps=float(v["model.earth_rotation_radps"]))
+    e, argp = float(v["satellite.e"]), math.radians(v["satellite.argp_deg"])
+    ns = np.array([a_km * 1e3, e * math.cos(argp), e * math.sin(argp), math.radians(inc),
+                   math.radians(v["satellite.raan_deg"]), math.radians(v["satellite.u_deg"])])
+    return RevisitCase(source=name, epoch_utc=str(v["satellite.epoch_utc"]),
+                       state_eci=nonsingular_to_cartesian(ns, earth.mu_m3ps2),
+                       mass_kg=float(v["satellite.mass_kg"]),
+                       thrust_n=float(v["satellite.thrust_n"]), isp_s=float(v["satellite.isp_s"]),
+                       target_lat_rad=math.radians(lat), target_lon_rad=math.radians(v["target.lon_deg"]),
+                       revolutions=int(v["target.revolutions"]), pass_kind=str(v["target.pass"]), earth=earth,
+                       lead_angle_rad=math.radians(v["planner.lead_angle_deg"]),
+                       iterations=int(v["planner.iterations"]))
+
+
+# -- execution in the numerical propagator --------------------------------------------------------------
+
+def target_unit_ecef(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """Unit vector of a geocentric latitude/longitude in the Earth-fixed frame, (3,)."""
+    return np.array([math.cos(lat_rad) * math.cos(lon_rad), math.cos(lat_rad) * math.sin(lon_rad),
+                     math.sin(lat_rad)])
+
+
+def central_angle_rad(r_eci_m: np.ndarray, t_s, target_ecef: np.ndarray, rotation_radps: float) -> np.ndarray:
+    """Central angle between sub-satellite points ``r_eci_m`` (k, 3) at ``t_s`` (k,) and a fixed target."""
+    r = eci_to_ecef(r_eci_m, rotation_radps * np.asarray(t_s, dtype=float))
+    c = np.einsum("...i,i->...", r / np.linalg.norm(r, axis=-1, keepdims=True), target_ecef)
+    s = np.linalg.norm(np.cross(r / np.linalg.norm(r, axis=-1, keepdims=True), target_ecef), axis=-1)
+    return np.arctan2(s, c)
+
+
+def fly_plan(case: RevisitCase, t_on_s: float, t_off_s: float, sign: int, t_encounter_s: float) -> dict:
+    """Execute one burn in the J2 propagator and measure it (see the module docstring).
+
+    Returns a dict with ``burn_s, propellant_kg, dv_mps, delta_i_deg, delta_raan_deg, miss_km, t_closest_s``.
+    """
+
+    force = ForceModel(case.earth, atmosphere=None)
+    s0 = np.asarray(case.state_eci, dtype=float)[None, :]
+    s_on = propagate_states(force, s0, np.array([0.0, t_on_s])).state_eci[:, -1] if t_on_s > 0 else s0
+    burn = max(t_off_s - t_on_s, 0.0)
+    thrust = ConstantThrust(case.isp_s, thrust_rtn_n=np.array([[0.0, 0.0, sign * case.thrust_n]]))
+    tr = propagate_states(force, s_on, np.array([0.0, burn]), mass_kg=case.mass_kg, thrust=thrust, t0_s=t_on_s)
+    if tr.status[0] != 0:
+        raise KeepsimError(f"{case.source}: the burn propagation failed numerically (status {tr.status[0]})")
+    s_off, m_off = tr.state_eci[:, -1], float(tr.mass_kg[0, -1])
+    lo = max(t_off_s, t_encounter_s - SEARCH_HALF_WIDTH_S)
+    grid = np.arange(lo, t_encounter_s + SEARCH_HALF_WIDTH_S + SEARCH_STEP_S, SEARCH_STEP_S)
+    t_rel = np.concatenate([[0.0], grid - t_off_s])
+    tr2 = propagate_states(force, s_off, np.unique(t_rel), t0_s=t_off_s)
+    t_abs = t_off_s + tr2.t_s
+    tgt = target_unit_ecef(case.target_lat_rad, case.target_lon_rad)
+    ang = central_angle_rad(tr2.state_eci[0, :, :3], t_abs, tgt, case.earth.rotation_radps)
+    k = int(np.argmin(ang))
+    k0 = max(k - 1, 0)
+    base_t, base_s = t_abs[k0], tr2.state_eci[:, k0]
+
+    def angle2_at(t):  # the squared angle is smooth at a zero miss (the angle itself has a kink)
+        st = propagate_states(force, base_s, np.array([0.0, t - base_t]), t0_s=base_t).state_eci[0, -1, :3]
+        return float(central_angle_rad(st[None, :], np.array([t]), tgt, case.earth.rotation_radps)[0]) ** 2
+
+    hi = t_abs[min(k + 1, t_abs.size - 1)]
+    res = minimize_scalar(angle2_at, bounds=(base_t, hi), method="bounded", options={"xatol": 1e-6})
+    if res.fun <= ang[k] ** 2:
+        miss_rad, t_close = math.sqrt(float(res.fun)), float(res.x)
+    else:
+        miss_rad, t_close = float(ang[k]), float(t_abs[k])
+    kep_on = cartesian_to_keplerian(s_on[0], case.earth.mu_m3ps2)
+    kep_off = cartesian_to_keplerian(s_off[0], case.earth.mu_m3ps2)
+    return {"burn_s": burn, "propellant_kg": case.mass_kg - m_off,
+            "dv_mps": case.isp_s * G0_MPS2 * math.log(case.mass_kg / m_off),
+            "delta_i_deg": math.degrees(kep_off[2] - kep_on[2]),
+            "delta_raan_deg": math.degrees(float(wrap_pi(kep_off[3] - kep_on[3]))),
+            "miss_km": miss_rad * case.earth.re_m / 1e3, "t_closest_s": t_close}
+
+
+def make_problem(case: RevisitCase):
+    """The planner's :class:`policies.plane_rotation.planner.RevisitProblem` of a case (planned at epoch)."""
+
+    e = case.earth
+    return RevisitProblem(case.state_eci, 0.0, case.mass_kg, case.thrust_n, case.isp_s, case.target_lat_rad,
+                          case.target_lon_rad, case.revolutions, e.mu_m3ps2, e.re_m, e.j2, e.rotation_radps,
+                          theta0_rad=0.0, pass_kind=case.pass_kind)
+
+
+def plan_case(case: RevisitCase, field: str, approximation: int, time_model: str = "auto"):
+    """Run the planner on a case (field ``"central"``/``"j2"``, approximation 1/2); returns a RevisitPlan."""
+
+    opts = PlannerOptions(field=field, approximation=approximation, lead_angle_rad=case.lead_angle_rad,
+                          iterations=case.iterations, time_model=time_model)
+    return plan_revisit(make_problem(case), opts)
+
+
+def run_revisit(case_path: str | Path, out_dir: str | Path, progress: bool | None = False) -> dict:
+    """Plan, fly and measure the four variants of one case; write ``out_dir/revisit.json``; return it.
+
+    A variant whose planner finds no burn (thrust too low to meet the target before the pass) gets a row
+    with ``"status": "infeasible"``, the planner's message and nulls; the others are still flown. Besides the
+    four rows, ``"j2_report_time"`` holds the J2 version with the report's own time relation (eq. 3.47)
+    instead of the mean-element one, flown the same way. ``progress``: a bar of the seven plans on stderr
+    (None: when stderr is a terminal).
+    """
+
+    case = load_case(case_path)
+    keys = ("t_on_s", "t_off_s", "thrust_sign", "burn_s", "propellant_kg", "dv_mps", "delta_i_deg",
+            "delta_raan_deg", "miss_km", "t_closest_s", "planner_miss_km")
+
+    def variant(field: str, approx: int, time_model: str = "auto") -> tuple[dict, object]:
+        row = {"field": field, "approximation": approx}
+        try:
+            plan = plan_case(case, field, approx, time_model)
+        except PlanError as exc:
+            return {**row, **dict.fromkeys(keys), "time_model": None, "status": "infeasible",
+                    "message": str(exc)}, None
+        meas = fly_plan(case, plan.t_on_s, plan.t_off_s, plan.thrust_sign, plan.t_encounter_s)
+        row.update({"t_on_s": plan.t_on_s, "t_off_s": plan.t_off_s, "thrust_sign": plan.thrust_sign, **meas,
+                    "planner_miss_km": plan.miss_rad * case.earth.re_m / 1e3})
+        return {**{k: row[k] for k in ("field", "approximation", *keys)}, "time_model": plan.time_model,
+                "status": "ok"}, plan
+
+    rows, report_time = [], []
+    with Progress(7, "keepsim revisit", unit="plans", enabled=progress) as bar:
+        for field, approx, model, into in (("central", 1, "auto", rows), ("central", 2, "auto", rows),
+                                           ("j2", 1, "auto", rows), ("j2", 2, "auto", rows),
+                                           ("j2", 1, "osculating", report_time),
+                                           ("j2", 2, "osculating", report_time)):
+            bar.set_postfix(f"{field} approximation {approx}, {model} time")
+            into.append(variant(field, approx, model)[0])
+            bar.update(1)
+        bar.set_postfix("impulsive optimum")
+        try:
+            opts = PlannerOptions(field="j2", lead_angle_rad=case.lead_angle_rad)
+            imp = impulsive_optimum(make_problem(case), opts)
+            impulsive = (imp.dv_mps, imp.t_s)
+        except PlanError:
+            impulsive = (None, None)
+        bar.update(1)
+    out = {"cases": rows, "impulsive_dv_mps": impulsive[0], "impulsive_t_s": impulsive[1],
+           "j2_report_time": report_time}
+    out_path = Path(out_dir)
+    try:
+        out_path.mkdir(parents=True, exist_ok=True)
+        (out_path / "revisit.json").write_text(json.dumps(out, indent=2) + "\n")
+    except OSError as exc:
+        raise KeepsimError(f"{out_path}: cannot write revisit.json: {exc.strerror}") from None
+    return out
+
+
+def revisit_main(args) -> int:
+    """CLI entry: ``args.case`` (path to the TOML case) and ``args.out`` (output directory).
+
+    Returns 0; a variant the planner found infeasible is noted on stderr (its row says why).
+    """
+    import sys
+
+    out = run_revisit(args.case, args.out, progress=None)
+    for r in out["cases"]:
+        if r["status"] != "ok":
+            print(f"keepsim revisit: {r['field']} approximation {r['approximation']}: {r['message']}",
+                  file=sys.stderr)
+    return 0

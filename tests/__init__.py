@@ -1,0 +1,1 @@
+"""keepsim test suite; subpackages mirror the source packages."""

@@ -1,0 +1,346 @@
+"""Scenario files: the broken corpus, line numbers, SI resolution, round trip, overrides, fuzzing."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sim.core.constants import EARTH_RE_M, JULIAN_YEAR_S
+from sim.core.errors import ConfigError, ScenarioError
+from sim.io.scenario.loader import apply_overrides, field_name, load_scenario, load_scenario_text
+from sim.io.schema import fields as schema
+from sim.io.tomlpos import TomlLocator
+
+HERE = Path(__file__).resolve().parents[1]
+BROKEN = sorted((HERE / "scenarios_broken").glob("*.toml"))
+OK = sorted((HERE / "scenarios_ok").glob("*.toml"))
+WALKER = HERE / "scenarios_ok" / "walker.toml"
+#: ``file:line: field: message``; the field may hold a quoted policy name, the message anything.
+MESSAGE = re.compile(r"^(?P<file>.+?):(?P<line>\d+): (?P<field>.+?): (?P<msg>.+)$")
+ONE_MM = 1e-3
+ONE_NRAD = 1e-9
+
+
+def deadband_hook(kind: str, table: dict) -> object:
+    """A stand-in for the policy registry: knows 'deadband' (max_decay_km > 0) and 'absolute'."""
+    if kind not in ("deadband", "absolute"):
+        raise ConfigError("", f"unknown policy kind {kind!r}")
+    for key in table:
+        if key != "max_decay_km":
+            raise ConfigError(key, "unknown key")
+    x = table.get("max_decay_km", 1.0)
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not x > 0:
+        raise ConfigError("max_decay_km", f"must be > 0 (km), got {x!r}")
+    return ("deadband-config", float(x))
+
+
+def expectations(path: Path) -> list[str]:
+    out = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("# expect: "):
+            break
+        out.append(line.removeprefix("# expect: "))
+    return out
+
+
+def messages_of(text: str, name: str = "t.toml", **kw) -> tuple[str, ...]:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_text(text, name, **kw)
+    return info.value.messages
+
+
+# -- the broken corpus ---------------------------------------------------------------------------------
+def test_corpus_is_large_enough():
+    assert len(BROKEN) >= 25
+    assert all(expectations(p) for p in BROKEN), "every broken file states its expected message"
+
+
+@pytest.mark.parametrize("path", BROKEN, ids=lambda p: p.stem)
+def test_broken_file_gives_exactly_its_message(path):
+    expected = expectations(path)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, validate_policy=deadband_hook)
+    got = info.value.messages
+    assert len(got) == len(expected), "\n".join(got)
+    for message, want in zip(got, expected, strict=True):
+        assert message.startswith(f"{path}:{want}"), f"{message!r} does not start with {path}:{want!r}"
+        assert MESSAGE.match(message), message
+    assert str(info.value) == "\n".join(got)
+
+
+def test_broken_line_numbers_point_at_the_offending_text():
+    """Independent of the corpus comments: the reported line holds the key the message names."""
+    checked = 0
+    for path in BROKEN:
+        lines = path.read_text().splitlines()
+        try:
+            load_scenario(path, validate_policy=deadband_hook)
+        except ScenarioError as err:
+            for m in err.messages:
+                g = MESSAGE.match(m)
+                key = re.split(r"[.\[]", g["field"])[-1].rstrip("]")
+                text = lines[int(g["line"]) - 1]
+                if "missing" not in g["msg"] and key and not key.isdigit() and g["field"] != "toml":
+                    assert key in text or f"[{key}" in text, (m, text)
+                    checked += 1
+    assert checked >= 25
+
+
+def test_explicit_line_numbers():
+    text = WALKER.read_text()
+    lines = text.splitlines()
+    bad = text.replace("mass_kg = 260.0", "mass_kg = -5.0").replace("phasing = 1", "phasing = 7")
+    bad = bad.replace("drag_area_m2 = 2.7", "drag_area_m2 = -2.7")
+    got = messages_of(bad, "walker.toml")
+    assert got == (
+        f"walker.toml:{lines.index('mass_kg = 260.0') + 1}: spacecraft.mass_kg: must be > 0 (kg), got -5.0",
+        f"walker.toml:{lines.index('phasing = 1') + 1}: shells[0].phasing: "
+        "must be in [0, planes - 1] = [0, 2], got 7",
+        f"walker.toml:{next(i for i, s in enumerate(lines) if s.startswith('drag_area_m2 = 2.7')) + 1}: "
+        "satellites[0].drag_area_m2: must be >= 0 (m^2), got -2.7",
+    )
+    # a missing key is reported at its table's header
+    got = messages_of(text.replace("total = 24\n", ""), "walker.toml")
+    assert got == (f"walker.toml:{lines.index('[[shells]]                         # Walker delta i:T/P/F') + 1}: "
+                   "shells[0].total: missing required key",)
+
+
+def test_all_errors_not_just_the_first():
+    text = WALKER.read_text().replace("cd = 2.2", 'cd = "high"').replace("total = 24", "total = -1")
+    got = messages_of(text + "\n[bogus]\nx = 1\n", "w.toml")
+    assert [MESSAGE.match(m)["field"] for m in got] == ["spacecraft.cd", "shells[0].total", "bogus"]
+
+
+# -- the locator -----------------------------------------------------------------------------------------
+def test_locator_tables_arrays_dotted_inline_strings():
+    text = (
+        '# comment\n[a]\nx = "not [a header]"\ns = """\n[fake]\ny = 1\n"""\n'      # 1-7
+        "[[arr]]\nk = 1\n[[arr]]\nk = 2\n[arr.sub]\nz = 3\n"                          # 8-13
+        "[b]\nd.e.f = 1\nt = { p = 1, q = { r = 2 } }\nv = [\n  1,\n  2,\n]\n"        # 14-20
+        "[[arr]]\n'quoted key' = 1\n\"esc\\u0041\" = 2\n"                            # 21-23
+    )
+    tomllib.loads(text)  # the fixture is valid TOML
+    loc = TomlLocator(text)
+    assert loc.line(("a", "x")) == 3
+    assert loc.line(("fake",)) == 1 and loc.line(("a", "y")) == 2  # inside a string: not a key
+    assert loc.line(("arr", 0, "k")) == 9 and loc.line(("arr", 1, "k")) == 11
+    assert loc.line(("arr", 1, "sub", "z")) == 13 and loc.line(("arr", 1, "sub")) == 12
+    assert loc.line(("b", "d", "e", "f")) == 15 and loc.line(("b", "t", "q", "r")) == 16
+    assert loc.line(("b", "v", 1)) == 19
+    assert loc.line(("arr", 2, "quoted key")) == 22 and loc.line(("arr", 2, "escA")) == 23
+    assert loc.line(("arr", 2, "missing")) == 21  # falls back to the header
+    assert loc.line(("nowhere", 3)) == 1
+
+
+def test_field_name():
+    assert field_name(("shells", 0, "altitude_km")) == "shells[0].altitude_km"
+    assert field_name(("screening", "sigma_rtn_m", 1)) == "screening.sigma_rtn_m[1]"
+
+
+# -- resolution to SI ----------------------------------------------------------------------------------
+def test_walker_resolves_to_si():
+    scn = load_scenario(WALKER)
+    assert scn.name == "walker-24-550" and scn.seed == 1
+    assert scn.duration_s == 365.0 * 86400.0
+    assert scn.epoch == np.datetime64("2026-01-01T00:00:00", "ns")
+    shell = scn.shells[0]
+    assert shell.altitude_m == 550e3 and shell.total == 24 and shell.planes == 3 and shell.phasing == 1
+    assert abs(shell.inclination_rad - math.radians(53.0)) < ONE_NRAD
+    assert shell.spacecraft.mass_kg == 260.0
+    sat = scn.satellites[0]
+    assert abs(sat.a_m - 6928137.0) < ONE_MM and sat.elements == "mean" and sat.element_set == "keplerian"
+    assert sat.spacecraft.drag_area_m2 == 2.7 and sat.spacecraft.cd == 2.2  # override + inherited
+    assert scn.force_model.atmosphere_spec() == {
+        "model": "exponential", "rho0_kgpm3": 3.614e-13, "h0_m": 700e3, "scale_height_m": 88667.0}
+    assert scn.policy.kind == "deadband" and scn.policy.config == {"max_decay_km": 1.0}
+    assert scn.policy.check_interval_s == 86400.0
+    assert scn.output.sample_step_s == 3600.0 and scn.formation is None and scn.faults == ()
+
+
+def test_si_twins_give_the_same_scenario():
+    text = WALKER.read_text()
+    twin = (text.replace("duration_days = 365.0", "duration_s = 31536000.0")
+            .replace("altitude_km = 550.0", "altitude_m = 550000.0")
+            .replace("h0_km = 700.0", "h0_m = 700000.0")
+            .replace("inclination_deg = 53.0", f"inclination_rad = {math.radians(53.0)!r}"))
+    assert load_scenario_text(twin, str(WALKER)) == load_scenario(WALKER)
+
+
+def test_altitude_of_an_explicit_satellite_becomes_a():
+    text = WALKER.read_text().replace("a_km = 6928.137", "altitude_km = 550.0")
+    sat = load_scenario_text(text, "w.toml").satellites[0]
+    assert abs(sat.a_m - (EARTH_RE_M + 550e3)) < ONE_MM and sat.altitude_m is None
+
+
+def test_nrlmsis_specs(tmp_path):
+    base = WALKER.read_text().split("[force_model]")[0] + WALKER.read_text().split("scale_height_km = 88.667")[1]
+    const = load_scenario_text(base + '\n[force_model]\natmosphere = "nrlmsis"\nf107_sfu = 120\n', "c.toml")
+    assert const.force_model.atmosphere_spec() == {"model": "nrlmsis", "f107_sfu": 120.0, "f107a_sfu": 150.0,
+                                                   "ap": 15.0}
+    sub = tmp_path / "scen"
+    sub.mkdir()
+    (sub / "f107.txt").write_text("2026-01-01 150 150 15\n")
+    path = sub / "msis.toml"
+    path.write_text(base + '\n[force_model]\natmosphere = "nrlmsis"\nsolar_activity = "table"\n'
+                    'solar_activity_file = "f107.txt"\n')
+    spec = load_scenario(path).force_model.atmosphere_spec()
+    assert spec == {"model": "nrlmsis", "solar_activity": {"kind": "table", "file": str((sub / "f107.txt").resolve())}}
+    assert Path(spec["solar_activity"]["file"]).is_absolute()
+
+
+def test_every_field_is_documented():
+    for sec in schema.SECTIONS:
+        assert sec.doc
+        for f in sec.fields:
+            assert f.doc and f.doc.endswith("."), (sec.name, f.key)
+            if f.default not in (None, schema.REQUIRED) and f.kind == "float":
+                lo = f.gt if f.gt is not None else f.ge
+                assert lo is None or f.default >= lo, (sec.name, f.key)
+    md = schema.describe_markdown()
+    assert all(f"`{f.key}`" in md for s in schema.SECTIONS for f in s.fields)
+
+
+# -- round trip ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("path", OK, ids=lambda p: p.stem)
+def test_round_trip_through_resolved_toml(path):
+    scn = load_scenario(path)
+    text = tomli_w.dumps(scn.resolved_dict())
+    again = load_scenario_text(text, "resolved.toml")
+    assert dataclasses.replace(again, source_path=scn.source_path) == scn
+    assert again.resolved_dict() == scn.resolved_dict()
+
+
+def test_everything_scenario_sections():
+    scn = load_scenario(HERE / "scenarios_ok" / "sso_msis_everything.toml")
+    assert [s.kind for s in scn.shells] == ["sun-synchronous", "walker-star"]
+    assert scn.shells[0].ltan_s == 10.5 * 3600.0 and scn.shells[0].planes == 1
+    assert scn.shells[1].spacecraft.mass_kg == 690.0 and scn.shells[0].spacecraft.mass_kg == 150.0
+    assert [s.element_set for s in scn.satellites] == ["keplerian", "nonsingular", "cartesian"]
+    assert scn.satellites[2].r_eci_m == (6928137.0, 0.0, 0.0)
+    assert scn.screening.sphere_radius_m == 5e3 and scn.screening.volume_rtn_m is None
+    assert scn.force_model.earth_model().zonals.keys() == {3, 4}
+    assert set(scn.policy.tables) == {"absolute", "mypkg.custom:MyPolicy"}
+    assert [f.kind for f in scn.faults][:2] == ["thruster_outage", "missed_manoeuvre"]
+    assert scn.formation.a_di_m == 400.0 and scn.epoch_utc == "2026-03-20T12:00:00Z"
+
+
+# -- policy hook and overrides -----------------------------------------------------------------------
+def test_policy_hook_gets_every_sub_table_and_the_active_kind():
+    calls = []
+
+    def hook(kind, table):
+        calls.append((kind, table))
+        return kind.upper()
+
+    text = WALKER.read_text() + "\n[policy.absolute]\nband_km = 2.0\n"
+    scn = load_scenario_text(text, "w.toml", validate_policy=hook)
+    assert calls == [("deadband", {"max_decay_km": 1.0}), ("absolute", {"band_km": 2.0})]
+    assert scn.policy.configs == {"deadband": "DEADBAND", "absolute": "ABSOLUTE"}
+    assert scn.policy.config == "DEADBAND"
+
+
+def test_policy_hook_bugs_are_reported_not_raised():
+    def hook(kind, table):
+        raise KeyError("oops")
+
+    got = messages_of(WALKER.read_text(), "w.toml", validate_policy=hook)
+    assert len(got) == 1 and ": policy.deadband: KeyError: 'oops'" in got[0]
+
+
+def test_apply_overrides():
+    scn = load_scenario(WALKER, validate_policy=deadband_hook)
+    new = apply_overrides(scn, years=2.0, policy="absolute", seed=7, validate_policy=deadband_hook)
+    assert new.duration_s == 2.0 * JULIAN_YEAR_S and new.seed == 7 and new.policy.kind == "absolute"
+    assert new.policy.config == ("deadband-config", 1.0) and scn.duration_s == 365.0 * 86400.0
+    with pytest.raises(ScenarioError) as info:
+        apply_overrides(scn, years=-1.0, seed=-3, policy="bad kind")
+    assert info.value.messages == (
+        "<command line>:1: years: must be in (0, 100] (years), got -1.0",
+        "<command line>:1: seed: must be >= 0, got -3",
+        "<command line>:1: policy: must be a registered name (letters, digits, - and _) or 'module:Class', "
+        "got 'bad kind'")
+    with pytest.raises(ScenarioError, match="policy.nope: unknown policy kind"):
+        apply_overrides(scn, policy="nope", validate_policy=deadband_hook)
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(ScenarioError, match=r"missing\.toml:1: file: cannot read"):
+        load_scenario(tmp_path / "missing.toml")
+    (tmp_path / "latin1.toml").write_bytes(b'[scenario]\nname = "caf\xe9"\n')
+    with pytest.raises(ScenarioError, match=r"latin1\.toml:2: toml: not UTF-8 text"):
+        load_scenario(tmp_path / "latin1.toml")
+
+
+# -- fuzzing -------------------------------------------------------------------------------------------
+BASES = [tomllib.loads(p.read_text()) for p in OK]
+
+
+def _paths(node, prefix=()):
+    """Every key path of a parsed TOML tree (tables, arrays of tables, leaves)."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else []
+    for k, v in items:
+        yield prefix + (k,), v
+        if isinstance(v, dict) or (isinstance(v, list) and v and isinstance(v[0], dict)):
+            yield from _paths(v, prefix + (k,))
+
+
+def _parent(tree, path):
+    for p in path[:-1]:
+        tree = tree[p]
+    return tree
+
+
+GARBAGE = st.one_of(st.text("abcxyz_ 019.-", min_size=1, max_size=8), st.sampled_from(["mass_kg", "kind"]))
+VALUES = st.one_of(st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
+                   st.text(max_size=6), st.lists(st.floats(-1e3, 1e3), max_size=4),
+                   st.dictionaries(st.sampled_from(["a", "kind", "x_km"]), st.integers(), max_size=2))
+
+
+@st.composite
+def mutated(draw):
+    tree = copy.deepcopy(draw(st.sampled_from(BASES)))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p, _ in _paths(tree)]
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent, key = _parent(tree, path), path[-1]
+        op = draw(st.sampled_from(["delete", "retype", "insert", "negate"]))
+        if op == "delete":
+            del parent[key]
+        elif op == "retype":
+            parent[key] = draw(VALUES)
+        elif op == "insert":
+            target = parent[key] if isinstance(parent[key], dict) else parent
+            if isinstance(target, dict):
+                target[draw(GARBAGE)] = draw(VALUES)
+        else:
+            value = parent[key]
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                parent[key] = -abs(value) * draw(st.sampled_from([1, 2, 1e6]))
+    return tree
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tree=mutated(), strict_policy=st.booleans())
+def test_mutations_only_ever_raise_scenario_errors(tree, strict_policy):
+    text = tomli_w.dumps(tree)
+    n_lines = text.count("\n") + 1
+    try:
+        load_scenario_text(text, "fuzz.toml", validate_policy=deadband_hook if strict_policy else None)
+    except ScenarioError as err:
+        assert err.messages
+        for m in err.messages:
+            g = MESSAGE.match(m)
+            assert g and g["file"] == "fuzz.toml", m
+            assert 1 <= int(g["line"]) <= n_lines, m
