@@ -69,8 +69,8 @@ def _slopes_per_year(samples) -> tuple[float, float]:
     """Change per year of the mean inclination (deg/yr) and of the mean-solar LTAN (s/yr) from the first to the
     last sample, averaged over the satellites (a change over the span, not a fitted slope: the semi-annual and
     monthly terms would tilt a least-squares line)."""
-    from constellations.sso import local_time_of_ascending_node_s
     from sim.core.time import parse_epoch_utc
+    from sim.kernels.sun import local_time_of_ascending_node_s
 
     epoch = parse_epoch_utc(_EPOCH[0])
     dis, dls = [], []
@@ -96,10 +96,11 @@ def theory_di_deg_per_year(altitude_m: float, ltan_h: float, epoch: str, bodies:
     ``dh_hat/dt = -(3 mu_b / (2 n d^3)) (h_hat . s_hat)(h_hat x s_hat)`` and ``cos i = h_hat . z``, integrated
     over ``years`` with daily steps (the Moon's monthly terms average out over the span).
     """
-    from constellations.sso import raan_for_ltan_rad, sun_synchronous_inclination_rad
+    from constellations.sso import sun_synchronous_inclination_rad
     from sim.core.constants import DEFAULT_EARTH
     from sim.core.time import parse_epoch_utc
     from sim.forces.third_body import MU_M3PS2, position_m
+    from sim.kernels.sun import raan_for_ltan_rad
 
     earth = DEFAULT_EARTH
     a = earth.re_m + altitude_m

@@ -50,8 +50,9 @@ DRIFT_MATCH = 0.005
 
 
 def _sso_states(earth: EarthModel, n: int = 4) -> np.ndarray:
-    from constellations.sso import raan_for_ltan_rad, sun_synchronous_inclination_rad
+    from constellations.sso import sun_synchronous_inclination_rad
     from sim.kernels.mean_elements import mean_to_cartesian
+    from sim.kernels.sun import raan_for_ltan_rad
 
     a = earth.re_m + 700e3
     inc = float(sun_synchronous_inclination_rad(a, 0.0, earth))

@@ -9,10 +9,8 @@
 - :func:`tle_text`: the objects as TLE lines (``sgp4.exporter.export_tle``, checksums included), readable by
   :func:`sim.io.tle.parse_tle`.
 
-Command line (regenerates the bundled ``debris_550.tle``)::
-
-    python -m constellations.debris constellations/scenarios/walker_24_550.toml \\
-        constellations/scenarios/debris_550.tle --n 120 --seed 550 --plant-days 1.6,3.3,5.2,7.4,9.5
+The catalogue of a built scenario (random crossers plus encounters planted on its satellites' trajectories,
+the bundled ``debris_550.tle``) is written by the job :mod:`sim.jobs.debris_catalogue`.
 
 SGP4 uses WGS-72 constants and TEME, keepsim's inertial frame for catalogue objects (:mod:`sim.io.tle`).
 """
@@ -21,11 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 from sgp4.api import WGS72, Satrec
+from sgp4.exporter import export_tle
 
-from sim.io.scenario import load_scenario
-from sim.jobs.assemble import build_setup
 from sim.kernels.frames import rtn_basis
-from sim.propagation.fleet import propagate_states
 
 _WGS72_MU_KM3PS2 = 398600.8
 _WGS72_RE_KM = 6378.135
@@ -141,64 +137,8 @@ def plant_encounter(target_state_eci, t_s: float, epoch, satnum: int, *, miss_rt
 
 def tle_text(satrecs, names=None) -> str:
     """3LE text of the objects (name line, then the two element lines with checksums)."""
-    from sgp4.exporter import export_tle
-
     lines = []
     for k, sat in enumerate(satrecs):
         l1, l2 = export_tle(sat)
         lines += [names[k] if names is not None else f"DEBRIS {sat.satnum}", l1, l2]
     return "\n".join(lines) + "\n"
-
-
-def planted_for_scenario(scenario_path, plant_days, seed: int, first_satnum: int = 90000):
-    """Objects planted on the satellites of a scenario at the given days (one satellite each, chosen by the
-    seed), from the satellites' free-flight trajectories under the scenario's force model (valid until
-    their first manoeuvre). Miss vectors of a few tens of metres, crossing angles 30-150 deg."""
-
-    scenario = load_scenario(scenario_path)
-    setup = build_setup(scenario)
-    fl = setup.fleet
-    rng = np.random.default_rng(seed)
-    sats = rng.choice(len(fl), size=len(plant_days), replace=False)
-    out = []
-    for q, (day, k) in enumerate(zip(plant_days, sats, strict=True)):
-        t = float(day) * 86400.0
-        traj = propagate_states(setup.force, fl.state_eci[k:k + 1], np.array([0.0, t]), fl.mass_kg[k],
-                                fl.cd_area_m2[k], cr_area_m2=fl.cr_area_m2[k])
-        miss = rng.uniform(-40.0, 40.0, 3) * np.array([1.0, 0.2, 1.0])
-        angle = np.radians(rng.uniform(30.0, 150.0))
-        out.append(plant_encounter(traj.state_eci[0, -1], t, scenario.epoch, first_satnum + q, miss_rtn_m=miss,
-                                   crossing_angle_rad=angle))
-    return out, [fl.ids[k] for k in sats]
-
-
-def main(argv=None) -> int:
-    import argparse
-
-
-    ap = argparse.ArgumentParser(description="Write a synthetic debris TLE catalogue for a scenario.")
-    ap.add_argument("scenario")
-    ap.add_argument("out")
-    ap.add_argument("--n", type=int, default=120, help="random shell crossers")
-    ap.add_argument("--seed", type=int, default=550)
-    ap.add_argument("--altitude-km", type=float, default=550.0)
-    ap.add_argument("--plant-days", default="", help="comma-separated days of planted encounters")
-    args = ap.parse_args(argv)
-    epoch = load_scenario(args.scenario).epoch
-    sats = crossing_population(args.n, args.seed, epoch, args.altitude_km * 1e3)
-    names = [f"DEBRIS {s.satnum}" for s in sats]
-    if args.plant_days:
-        days = [float(x) for x in args.plant_days.split(",")]
-        planted, targets = planted_for_scenario(args.scenario, days, args.seed)
-        sats += planted
-        names += [f"PLANTED {s.satnum} {t}" for s, t in zip(planted, targets, strict=True)]
-    with open(args.out, "w") as fh:
-        fh.write(f"# synthetic debris: {args.n} crossers of {args.altitude_km:g} km (seed {args.seed}), "
-                 f"{len(sats) - args.n} planted encounters\n")
-        fh.write(tle_text(sats, names))
-    print(f"wrote {len(sats)} objects to {args.out}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -33,10 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from constellations.sso import frozen_eccentricity, raan_for_ltan_rad, sun_synchronous_repeat_ground_track
+from constellations.sso import frozen_eccentricity, sun_synchronous_repeat_ground_track
 from sim.core.constants import DEFAULT_EARTH, EarthModel
 from sim.core.time import parse_epoch_utc
 from sim.kernels.roe import deputy_from_roe, roe_from_mean
+from sim.kernels.sun import raan_for_ltan_rad
 
 __all__ = ["TandemFormation", "helix_deputy", "helix_roe", "tandem_formation", "terrasar_x_reference_orbit"]
 
@@ -96,9 +97,9 @@ def terrasar_x_reference_orbit(epoch="2026-01-01T00:00:00Z", revs: int = 167, da
     ``(a, i)`` from :func:`constellations.sso.sun_synchronous_repeat_ground_track` (iterated once with
     the frozen eccentricity, whose effect through ``p = a(1-e^2)`` is ~1e-6), ``(ex, ey)`` from
     :func:`constellations.sso.frozen_eccentricity`, RAAN from the mean local time of the ascending
-    node at ``epoch`` (:func:`constellations.sso.raan_for_ltan_rad`), ``alpha = alpha0_rad``.
+    node at ``epoch`` (:func:`sim.kernels.sun.raan_for_ltan_rad`), ``alpha = alpha0_rad``.
     ``rates`` optionally replaces the first-order J2 secular rates by a mean theory's
-    (``sim.kernels.mean_elements.secular_rates``: with J2^2 and J3..J6 it gives i = 97.439 deg).
+    (``sim.kernels.secular.secular_rates``: with J2^2 and J3..J6 it gives i = 97.439 deg).
     """
     ep = parse_epoch_utc(epoch) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
     a, i = sun_synchronous_repeat_ground_track(revs, days, 0.0, earth, rates)

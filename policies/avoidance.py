@@ -8,7 +8,7 @@ Task               every ``interval_days``: screen the fleet (all pairs) and the
                    ``horizon_days`` with the trajectories the satellites will fly (pending impulses included),
                    record every encounter inside the volume (``conjunctions`` table), log those above threshold
                    (``conjunction`` events) and commit an avoidance plan for each (``avoidance`` impulses).
-Plan check         ``plan_screen(plan, view, sim)``: every satellite of a keeping plan is screened with and
+Plan check         ``plan_screen(plan, context)``: every satellite of a keeping plan is screened with and
                    without the plan; a plan that creates an encounter above threshold is shifted by whole
                    orbits (same argument of latitude, so the same keeping effect) or, failing that, deferred
                    (its rows dropped: the keeping policy plans again at a later check). Logged as events.
@@ -46,12 +46,12 @@ from sim.conjunction import (
     pending_impulses,
 )
 from sim.conjunction.pc import cov_rtn_to_eci, pc_foster_2d
-from sim.engine import ImpulseTable, Plan
+from sim.core.time import NS_PER_S as NS
+from sim.engine import EngineContext, FleetView, ImpulseTable, Plan
 from sim.io.tle import read_catalogue
 from sim.kernels.frames import rtn_basis
 from sim.kernels.linear import impulse_response_matrix
 
-NS = 1_000_000_000
 #: Avoidance aims at this fraction of the Pc threshold, and this factor on the miss limit.
 PC_MARGIN = 0.5
 MISS_MARGIN = 1.1
@@ -64,6 +64,16 @@ N_RAYS = 72
 
 def _match(names_a, tca_a, names_b, tca_b) -> bool:
     return names_a == names_b and abs(tca_a - tca_b) < SAME_TCA_S
+
+
+def _index(view: FleetView) -> dict[str, int]:
+    """Row of each satellite id in ``view``."""
+    return {sid: k for k, sid in enumerate(view.ids)}
+
+
+def _screen_args(view: FleetView, t_ns: int) -> tuple:
+    """The fleet arguments of :meth:`sim.conjunction.Screener.screen` at ``t_ns`` (the engine's own states)."""
+    return (t_ns / NS, view.state_eci, view.mass_kg, view.cd_area_m2, view.status == 0)
 
 
 def safe_support(cov_xz_m2: np.ndarray, hbr_m: float, pc_limit: float, miss_limit_m: float | None,
@@ -125,14 +135,13 @@ class AvoidancePlanner:
         cov = plane @ (c1 + c2) @ plane.T
         return plane @ disp, plane @ dr, 0.5 * (cov + cov.T), (res.names[enc.j[e]], float(enc.tca_s[e]))
 
-    def plan(self, sim, k: int, t_now_ns: int):
+    def plan(self, context: EngineContext, k: int, t_now_ns: int):
         """Impulse rows for satellite ``k`` and a report dict; rows empty when nothing is needed or possible."""
 
         c = self.config
-        f = sim.fleet
-        t0 = t_now_ns / NS
-        pending = pending_impulses(sim.queue.snapshot(), f.index, f.state_eci, f.mass_kg, t_now_ns, self.mu)
-        args = (t0, f.state_eci, f.mass_kg, f.cd_area_m2, f.status == 0)
+        f = context.view()
+        pending = pending_impulses(context.pending(), _index(f), f.state_eci, f.mass_kg, t_now_ns, self.mu)
+        args = _screen_args(f, t_now_ns)
         res = self.screener.screen(*args, impulses=pending, primaries=[k])
         todo = np.flatnonzero(res.action)
         report = {"sat_id": f.ids[k], "n_encounters": int(todo.size), "dv_mps": 0.0, "ok": True, "iterations": 0,
@@ -223,8 +232,8 @@ class ScreeningTask:
         self.interval_ns = int(round(hooks.config.interval_s * NS))
         self.first_ns = 0
 
-    def run(self, sim, t_ns: int) -> None:
-        self.hooks.screen_and_avoid(sim, t_ns)
+    def run(self, context: EngineContext, t_ns: int) -> None:
+        self.hooks.screen_and_avoid(context, t_ns)
 
     def get_state(self) -> dict:
         return dict(self.hooks.stats)
@@ -260,20 +269,16 @@ class CollisionHooks:
                       "n_plans_screened": 0, "n_plans_shifted": 0, "n_plans_deferred": 0, "seen": []}
 
     # ------------------------------------------------------------------ task
-    def _args(self, sim, t_ns):
-        f = sim.fleet
-        return (t_ns / NS, f.state_eci, f.mass_kg, f.cd_area_m2, f.status == 0)
-
-    def screen_and_avoid(self, sim, t_ns: int) -> None:
-        f = sim.fleet
+    def screen_and_avoid(self, context: EngineContext, t_ns: int) -> None:
+        f = context.view()
         mu = self.force.earth.mu_m3ps2
-        pending = pending_impulses(sim.queue.snapshot(), f.index, f.state_eci, f.mass_kg, t_ns, mu)
-        res = self.screener.screen(*self._args(sim, t_ns), impulses=pending)
+        pending = pending_impulses(context.pending(), _index(f), f.state_eci, f.mass_kg, t_ns, mu)
+        res = self.screener.screen(*_screen_args(f, t_ns), impulses=pending)
         self.stats["n_screenings"] += 1
         rows = conjunction_rows(res.encounters, res.names, res.pc, res.pc_status, t_ns, t_ns / NS)
         for row, act in zip(rows, res.action, strict=True):
             row["above_threshold"] = bool(act)
-            sim.record("conjunctions", row)
+            context.record("conjunctions", row)
         self.stats["n_rows"] += len(rows)
         due: dict[int, float] = {}
         for e in np.flatnonzero(res.action):
@@ -282,94 +287,96 @@ class CollisionHooks:
             if key not in self.stats["seen"]:
                 self.stats["seen"].append(key)
                 self.stats["n_above_threshold"] += 1
-            sim.emit_event(t_ns, row["primary_id"], "conjunction",
+            context.emit(row["primary_id"], "conjunction",
                            f"{row['secondary_id']} at TCA +{(row['tca_ns'] - t_ns) / 3.6e12:.2f} h: miss "
                            f"{row['miss_m']:.0f} m, Pc {row['pc']:.2e}", row["pc"])
             k = int(res.fleet_rows[res.encounters.i[e]])
             due[k] = min(due.get(k, np.inf), float(res.encounters.tca_s[e]))
         for form in self.formations:
-            self._formation(sim, t_ns, *form)
+            self._formation(context, f, t_ns, *form)
         if not self.config.avoidance:
             return
         for k in sorted(due, key=due.get):
-            plan_rows, rep = self.planner.plan(sim, k, t_ns)
+            plan_rows, rep = self.planner.plan(context, k, t_ns)
             if plan_rows:
-                sim.commit(Plan(impulses=ImpulseTable.from_rows(plan_rows)))
+                context.commit(Plan(impulses=ImpulseTable.from_rows(plan_rows)))
                 chk = rep["check"]
                 for row, act in zip(conjunction_rows(chk.encounters, chk.names, chk.pc, chk.pc_status, t_ns, t_ns / NS,
                                                      kinds=["avoidance_check"] * len(chk.encounters)),
                                     chk.action, strict=True):
                     row["above_threshold"] = bool(act)
-                    sim.record("conjunctions", row)
+                    context.record("conjunctions", row)
                 self.stats["n_avoidance_plans"] += 1
                 self.stats["n_avoidance_burns"] += len(plan_rows)
                 self.stats["avoidance_dv_mps"] += rep["dv_mps"]
-                sim.emit_event(t_ns, f.ids[k], "avoidance_planned",
+                context.emit(f.ids[k], "avoidance_planned",
                                f"{len(plan_rows)} burns, {rep['dv_mps'] * 1e3:.2f} mm/s: Pc {rep['pc_before']:.2e} "
                                f"-> {rep['pc_after']:.2e} after {rep['iterations']} iteration(s)", rep["dv_mps"])
             elif not rep["ok"]:
                 self.stats["n_avoidance_failed"] += 1
-                sim.emit_event(t_ns, f.ids[k], "avoidance_failed", rep.get("reason", ""), rep["pc_before"])
+                context.emit(f.ids[k], "avoidance_failed", rep.get("reason", ""), rep["pc_before"])
 
-    def _formation(self, sim, t_ns: int, chief: str, deputy: str, limit_m: float) -> None:
-        f = sim.fleet
-        i, j = f.index[chief], f.index[deputy]
+    def _formation(self, context: EngineContext, f: FleetView, t_ns: int, chief: str, deputy: str,
+                   limit_m: float) -> None:
+        i, j = f.index(chief), f.index(deputy)
         if f.status[i] != 0 or f.status[j] != 0:
             return
-        mean = sim.observe(nav_noise=False)[2]
+        mean = f.mean_nonsingular
         sep = float(formation_separation_m(mean[i], mean[j])[0])
-        sim.record("conjunctions", {"screened_t_ns": int(t_ns), "primary_id": chief, "secondary_id": deputy,
+        context.record("conjunctions", {"screened_t_ns": int(t_ns), "primary_id": chief, "secondary_id": deputy,
                                     "tca_ns": int(t_ns), "min_rn_separation_m": sep, "kind": "formation",
                                     "above_threshold": bool(sep < limit_m)})
         if sep < limit_m:
-            sim.emit_event(t_ns, deputy, "formation_separation_low",
+            context.emit(deputy, "formation_separation_low",
                            f"radial-normal separation from {chief} {sep:.1f} m < {limit_m:.1f} m", sep)
 
     # ------------------------------------------------------------------ plan check
-    def _created(self, sim, t_ns: int, k: int, base, others, mine, horizon_s: float) -> list[int]:
+    def _created(self, args: tuple, k: int, base, others, mine, horizon_s: float) -> list[int]:
         """Encounters above threshold of satellite ``k`` with ``mine`` that it does not have without them."""
-        res = self.screener.screen(*self._args(sim, t_ns), impulses=others + mine, primaries=[k], horizon_s=horizon_s)
+        res = self.screener.screen(*args, impulses=others + mine, primaries=[k], horizon_s=horizon_s)
         before = [(base.names[base.encounters.j[e]], base.encounters.tca_s[e]) for e in np.flatnonzero(base.action)]
         return [int(e) for e in np.flatnonzero(res.action)
                 if not any(_match(res.names[res.encounters.j[e]], res.encounters.tca_s[e], *b) for b in before)]
 
-    def plan_screen(self, plan: Plan, view, sim) -> Plan:
+    def plan_screen(self, plan: Plan, context: EngineContext) -> Plan:
         """Screen every satellite of ``plan``; shift or defer the rows that would create an encounter."""
         imp = plan.impulses
         if not len(imp):
             return plan
-        f = sim.fleet
-        t_ns = int(view.t_ns)
+        f = context.view()
+        t_ns = int(f.t_ns)
         mu = self.force.earth.mu_m3ps2
-        pending = pending_impulses(sim.queue.snapshot(), f.index, f.state_eci, f.mass_kg, t_ns, mu)
+        index = _index(f)
+        pending = pending_impulses(context.pending(), index, f.state_eci, f.mass_kg, t_ns, mu)
+        args = _screen_args(f, t_ns)
         keep = np.ones(len(imp), dtype=bool)
         t_off = np.zeros(len(imp), dtype=np.int64)
         sats = sorted({str(s) for s in imp.sat_id})
         self.stats["n_plans_screened"] += 1
         for sid in sats:
-            k = f.index[sid]
+            k = index[sid]
             rows = np.flatnonzero(imp.sat_id == sid)
             horizon = min(3 * self.config.horizon_s,
                           max(self.config.horizon_s, (imp.t_ns[rows].max() - t_ns) / NS + self.config.horizon_s))
-            base = self.screener.screen(*self._args(sim, t_ns), impulses=pending, primaries=[k], horizon_s=horizon)
+            base = self.screener.screen(*args, impulses=pending, primaries=[k], horizon_s=horizon)
             a = 1.0 / (2.0 / np.linalg.norm(f.state_eci[k, :3]) - f.state_eci[k, 3:] @ f.state_eci[k, 3:] / mu)
             period_ns = int(round(2 * np.pi * np.sqrt(a**3 / mu) * NS))
             done = False
             for shift in range(4):
                 mine = [(k, (imp.t_ns[r] + shift * period_ns - t_ns) / NS, imp.dv_rtn_mps()[r]) for r in rows]
-                created = self._created(sim, t_ns, k, base, pending, mine, horizon)
+                created = self._created(args, k, base, pending, mine, horizon)
                 if not created:
                     t_off[rows] = shift * period_ns
                     if shift:
                         self.stats["n_plans_shifted"] += 1
-                        sim.emit_event(t_ns, sid, "plan_shifted", f"keeping burns moved {shift} orbit(s) later: "
+                        context.emit(sid, "plan_shifted", f"keeping burns moved {shift} orbit(s) later: "
                                        "they would have created an encounter above threshold", shift)
                     done = True
                     break
             if not done:
                 keep[rows] = False
                 self.stats["n_plans_deferred"] += 1
-                sim.emit_event(t_ns, sid, "plan_deferred", f"{rows.size} keeping burns dropped: every shift tried "
+                context.emit(sid, "plan_deferred", f"{rows.size} keeping burns dropped: every shift tried "
                                "would create an encounter above threshold", rows.size)
         if keep.all() and not t_off.any():
             return plan

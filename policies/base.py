@@ -33,6 +33,7 @@ import numpy as np
 from sim.core.constants import EarthModel
 from sim.core.errors import ConfigError
 from sim.engine import FleetView, Plan
+from sim.io.schema.types import UNITS, split_unit
 
 #: Built-in policies: name -> "module:Class" (imported on first use).
 REGISTRY: dict[str, str] = {
@@ -43,11 +44,6 @@ REGISTRY: dict[str, str] = {
     "formation": "policies.formation.policy:FormationPolicy",
     "plane_rotation": "policies.plane_rotation.policy:PlaneRotationPolicy",
 }
-
-_UNIT_TO_SI = {"km": ("m", 1e3), "m": ("m", 1.0), "deg": ("rad", math.pi / 180.0), "rad": ("rad", 1.0),
-               "days": ("s", 86400.0), "h": ("s", 3600.0), "s": ("s", 1.0), "mps": ("mps", 1.0),
-               "cmps": ("mps", 1e-2), "n": ("n", 1.0), "kg": ("kg", 1.0), "frac": ("frac", 1.0)}
-
 
 @dataclass(frozen=True)
 class Param:
@@ -70,11 +66,9 @@ class Param:
 
     @property
     def unit(self) -> tuple[str, str, float]:
-        base, _, suffix = self.key.rpartition("_")
-        if base and suffix in _UNIT_TO_SI:
-            si, f = _UNIT_TO_SI[suffix]
-            return suffix, si, f
-        return "", "", 1.0
+        """``(suffix, SI suffix, factor to SI)`` of the key, from the unit table :data:`sim.io.schema.types.UNITS`."""
+        suffix = split_unit(self.key)[1]
+        return (suffix, UNITS[suffix].si, UNITS[suffix].to_si) if suffix else ("", "", 1.0)
 
     @property
     def field(self) -> str:
@@ -157,14 +151,18 @@ def build_config(config_class: type, params: tuple[Param, ...], table: dict | No
     return config_class(**values)
 
 
-def describe_params(params: tuple[Param, ...]) -> list[dict]:
-    """Rows ``{key, default, doc}`` for documentation (the README tables)."""
-    return [{"key": p.key, "default": p.default, "doc": p.doc} for p in params]
-
-
 @dataclass(frozen=True)
 class PolicyContext:
-    """What a policy knows when it is built: the run's Earth model, epoch, check cadence and seed."""
+    """What a policy knows when it is built: the run's Earth model, epoch, check cadence and seed.
+
+    Beside the fleet's nominal slots, what some policies read of the scenario, each given explicitly:
+    ``third_body`` (the run's third bodies, which the keeping planners' drift model includes),
+    ``formation`` (the validated ``[formation]`` section, the formation policy's pair and targets),
+    ``faults`` (the run's :class:`sim.engine.Fault` tuple: the formation policy reads its thruster outages as health
+    telemetry, :meth:`sim.engine.Fault.is_outage_at`)
+    and ``policy_configs`` (the validated configs of every ``[policy.<name>]`` table, e.g. the formation
+    chief's ``absolute`` keeping).
+    """
 
     earth: EarthModel
     epoch: np.datetime64
@@ -175,6 +173,10 @@ class PolicyContext:
     slot: np.ndarray
     nominal_mean: np.ndarray
     atmosphere: Any = None
+    third_body: tuple[str, ...] = ()
+    formation: Any = None
+    faults: tuple = ()
+    policy_configs: dict = dataclasses.field(default_factory=dict)
     extras: dict = dataclasses.field(default_factory=dict)
 
 
@@ -264,8 +266,22 @@ def validate_policy_table(kind: str, table: dict | None) -> Any:
     return dict(table or {})
 
 
-def make_policy(kind: str, table: dict | None, context: PolicyContext, allow_plugin: bool = False):
-    """Instantiate policy ``kind`` with its validated config (a plugin only with ``allow_plugin``)."""
+def policy_from_config(kind: str, config: Any, context: PolicyContext, allow_plugin: bool = False):
+    """Instantiate policy ``kind`` with the config :func:`validate_policy_table` made of its table at load
+    (``Scenario.policy.config``), without validating it again.
+
+    A plugin (only with ``allow_plugin``) was kept as written at load: its table is validated here, now that it is
+    the policy that runs. ``None`` (the loader validates no table for ``"none"``, free drift, unless one is given)
+    stands for the defaults.
+    """
+    if config is None:
+        config = validate_policy_table(kind, {})
     cls = policy_class(kind, allow_plugin=allow_plugin)
-    config = cls.make_config(table) if hasattr(cls, "make_config") else dict(table or {})
+    if is_plugin(kind) and hasattr(cls, "make_config"):
+        config = cls.make_config(config)
     return cls(config, context)
+
+
+def make_policy(kind: str, table: dict | None, context: PolicyContext, allow_plugin: bool = False):
+    """Instantiate policy ``kind`` from its raw sub-table: validate it, then :func:`policy_from_config`."""
+    return policy_from_config(kind, validate_policy_table(kind, table), context, allow_plugin)

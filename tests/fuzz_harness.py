@@ -41,22 +41,25 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import io
 import json
 import math
+import os
 import re
 import shutil
 import signal
 import time
 import tomllib
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
 from unittest import mock
 
 import numpy as np
 import tomli_w
 from hypothesis import strategies as st
+
+from tests.scenarios import import_scenario_head, small_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 TIME_LIMIT_S = 30.0
@@ -70,7 +73,7 @@ KNOWN_ISSUES: tuple = (
 )
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class Outcome:
     """``status``: ``accepted``, ``rejected`` (a proper message) or ``FAIL``; ``detail``: the message or why."""
 
@@ -137,16 +140,7 @@ def scenario_bases(workdir: Path) -> dict[str, str]:
     return out
 
 
-IMPORTS_SCENARIO = """
-[scenario]
-epoch_utc = "2006-06-26T00:00:00Z"
-duration_days = 2.0
-
-[spacecraft]
-mass_kg = 100.0
-drag_area_m2 = 1.0
-propellant_kg = 1.0
-
+IMPORTS_SCENARIO = import_scenario_head("2006-06-26T00:00:00Z", duration_days=2.0) + """
 [[imports]]
 file = "two_objects.3le"
 objects = ["DELTA 1 DEB"]
@@ -376,9 +370,13 @@ def _scenario_roots() -> set:
     return {s.name for s in schema.SECTIONS} | {"toml", "file", "years", "seed", "policy"}
 
 
-def _field_ok(field: str, roots: set) -> bool:
-    root = re.split(r"[.\[]", field, maxsplit=1)[0]
-    return bool(field) and root in roots
+def _names_a_field(text: str, roots: set) -> bool:
+    """``text`` is ``<field>: <message>`` with the field ``<root>``, ``<root>.<...>`` or ``<root>[<n>]<...>``
+    (keys may contain ': ', so the known roots are matched first, longest first)."""
+    for root in sorted(roots, key=len, reverse=True):
+        if text.startswith(root) and re.match(r"^(\.[^\n]*?|\[\d+\][^\n]*?)?: \S", text[len(root):]):
+            return True
+    return False
 
 
 def _scenario_line_ok(line: str, src: str, roots: set) -> bool:
@@ -388,10 +386,7 @@ def _scenario_line_ok(line: str, src: str, roots: set) -> bool:
         return False
     m = _LINE.match(line[len(src) + 1:])
     rest = m["rest"] if m else line[len(src) + 1:].removeprefix(" ")
-    for root in sorted(roots, key=len, reverse=True):  # keys may contain ': ', so match known roots first
-        if rest.startswith(root) and re.match(r"^(\.[^\n]*?|\[\d+\][^\n]*?)?: \S", rest[len(root):]):
-            return True
-    return False
+    return _names_a_field(rest, roots)
 
 
 def _top_keys(data: bytes) -> set:
@@ -465,11 +460,8 @@ def _one_line_ok(err: str, prefix: str, roots: set, syntax: re.Pattern) -> str |
     rest = line[len(prefix):]
     if syntax.match(rest):
         return None
-    if rest.startswith(": "):
-        rest = rest[2:]
-        for root in sorted(roots, key=len, reverse=True):
-            if rest.startswith(root) and re.match(r"^(\.[^\n]*?|\[\d+\][^\n]*?)?: \S", rest[len(root):]):
-                return None
+    if rest.startswith(": ") and _names_a_field(rest[2:], roots):
+        return None
     return f"no '<field>: <message>' naming a field: {line!r}"
 
 
@@ -540,7 +532,7 @@ def check_propagate(data: bytes, workdir: Path, real_propagation: bool = False) 
     syntax = re.compile(r"^(:\d+: invalid JSON: \S|: expected a JSON object at the top level$)")
     if real_propagation:
         return _cli_outcome("propagate", argv, "keepsim propagate: in.json", roots, syntax, t0, data)
-    with mock.patch("sim.jobs.cli.propagate_states", _stub_propagate):
+    with mock.patch("sim.jobs.propagate.propagate_states", _stub_propagate):
         return _cli_outcome("propagate", argv, "keepsim propagate: in.json", roots, syntax, t0, data)
 
 
@@ -614,39 +606,11 @@ OUTPUT_OPTIONS = (("run", "--out", "dir"), ("run", "--rrd", "file"), ("screen", 
 #: What the path given is, before the command runs.
 PATH_KINDS = ("new", "new_deep", "empty_dir", "file", "under_file", "fifo", "symlink_to_file", "symlink_to_dir",
               "foreign_dir", "empty")
-TINY_RUN = """
-[scenario]
-name = "tiny"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = {days}
-seed = 5
 
-[force_model]
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
 
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-
-[policy]
-kind = "{policy}"
-check_interval_s = 7200.0
-
-[output]
-sample_step_s = 300.0
-"""
+def _tiny_run(days: float, policy: str) -> str:
+    """The small scenario (:func:`tests.scenarios.small_scenario`) for ``days`` under ``policy`` at its defaults."""
+    return small_scenario(name="tiny", duration_days=days, policy=policy, max_decay_km=None)
 
 
 class _WorkStarted(BaseException):
@@ -670,8 +634,6 @@ def _path_is_good(kind: str, takes: str, command: str) -> bool:
 
 def _make_path(base: Path, kind: str) -> tuple[str, callable]:
     """The path of ``kind`` under ``base`` and a function telling whether what was there is unchanged."""
-    import os
-
     base.mkdir(parents=True, exist_ok=True)
     (base / "target.txt").write_text("precious")
     (base / "target_dir").mkdir(exist_ok=True)
@@ -710,7 +672,7 @@ def outpath_inputs():
 def _outpath_argv(case: dict, path: str, work: Path) -> list[str]:
     scn = work / "tiny.toml"
     if not scn.exists():
-        scn.write_text(TINY_RUN.format(days=0.1, policy="none"))
+        scn.write_text(_tiny_run(0.1, "none"))
     cmd, opt = case["command"], case["option"]
     if cmd == "run":
         return ["run", str(scn), "--out", path] if opt == "--out" else \
@@ -743,7 +705,7 @@ def check_outpath(data: bytes, workdir: Path) -> Outcome:
                mock.patch("sim.jobs.screen.screen_scenario", _work_started),
                mock.patch("sim.jobs.compare._run_one", _work_started),
                mock.patch("sim.jobs.run.read_table", _work_started),
-               mock.patch("sim.jobs.cli.propagate_states", _work_started)]
+               mock.patch("sim.jobs.propagate.propagate_states", _work_started)]
     out, err = io.StringIO(), io.StringIO()
     started, rc = False, None
     with contextlib.ExitStack() as stack:
@@ -819,13 +781,7 @@ def check_nested(data: bytes, workdir: Path) -> Outcome:
     head, _, body = data.partition(b"\n")
     target = json.loads(head)["target"]
     out = CHECKS[target](body, workdir)
-    return dataclasses_replace(out, target="nested", detail=f"[{target}] {out.detail}")
-
-
-def dataclasses_replace(obj, **kw):
-    import dataclasses
-
-    return dataclasses.replace(obj, **kw)
+    return dataclasses.replace(out, target="nested", detail=f"[{target}] {out.detail}")
 
 
 #: Kill points of the ``finalize`` target: (step, n) with the checkpoints of a 0.25-day run (24 samples each).
@@ -851,7 +807,7 @@ def _finalize_reference(workdir: Path, policy: str, rrd: bool) -> Path:
         base = Path(workdir) / f"reference_{policy}_{int(rrd)}"
         shutil.rmtree(base, ignore_errors=True)
         base.mkdir(parents=True)
-        (base / "scn.toml").write_text(TINY_RUN.format(days=0.25, policy=policy))
+        (base / "scn.toml").write_text(_tiny_run(0.25, policy))
         argv = ["run", str(base / "scn.toml"), "--out", str(base / "run")] + (
             ["--rrd", str(base / "run.rrd")] if rrd else [])
         with contextlib.redirect_stdout(io.StringIO()):
@@ -863,8 +819,6 @@ def _finalize_reference(workdir: Path, policy: str, rrd: bool) -> Path:
 def check_finalize(data: bytes, workdir: Path) -> Outcome:
     """Kill a tiny run at a named step (and maybe its resume at another), then resume: exit 0 with the tables of
     an uninterrupted run, or exit 2 with one clear line; never exit 0 with rows missing or different."""
-    import os
-
     import pandas as pd
 
     import sim.jobs.rundir
@@ -874,7 +828,7 @@ def check_finalize(data: bytes, workdir: Path) -> Outcome:
     ref = _finalize_reference(Path(workdir), case["policy"], case["rrd"])
     base = Path(workdir) / f"trial_{time.monotonic_ns()}"
     base.mkdir()
-    (base / "scn.toml").write_text(TINY_RUN.format(days=0.25, policy=case["policy"]))
+    (base / "scn.toml").write_text(_tiny_run(0.25, case["policy"]))
     out = base / "run"
     rrd = ["--rrd", str(base / "run.rrd")] if case["rrd"] else []
     steps = [(["run", str(base / "scn.toml"), "--out", str(out), *rrd], case["kill"])]

@@ -186,3 +186,23 @@ def test_faces_export_what_they_import():
 @pytest.mark.parametrize("mod", sorted(MODULES))
 def test_every_module_imports_on_its_own(mod):
     importlib.import_module(mod)
+
+
+def test_every_command_has_a_handler_and_the_parser_stays_light():
+    """The CLI's command table resolves, every parsed command has an entry, and building the parser imports
+    no job module (``keepsim --help`` must not load the engine, pandas or Dask)."""
+    import subprocess
+    import sys
+
+    from sim.jobs.arguments import build_parser
+    from sim.jobs.cli import COMMANDS, command_handler
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    assert sorted(sub.choices) == sorted(COMMANDS)
+    for command in COMMANDS:
+        assert callable(command_handler(command))
+    probe = ("import sys, sim.jobs.cli; sim.jobs.cli.build_parser(); "
+             "print(sorted(m for m in sys.modules if m.startswith(('sim.engine', 'sim.conjunction', 'pandas', "
+             "'dask', 'heyoka', 'policies'))))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from policies.formation.model import NS
 from sim.core.constants import G0_MPS2
+from sim.core.time import NS_PER_S
 from sim.engine import BurnTable, FleetView, ImpulseTable, Plan
 
 
@@ -31,7 +31,7 @@ class FormationBurns:
         """``(start, end)`` ns of the burn a row becomes (an impulse: its instant)."""
         k = view.ids.index(row["sat_id"])
         dv = float(np.linalg.norm([row.get("dv_r_mps", 0.0), row.get("dv_t_mps", 0.0), row.get("dv_n_mps", 0.0)]))
-        half = 0.5 * self._duration_s(view, k, dv) * NS
+        half = 0.5 * self._duration_s(view, k, dv) * NS_PER_S
         return int(row["t_ns"] - half), int(row["t_ns"] + half)
 
     def _replicas(self, view: FleetView, chief_rows: list[dict]) -> list[dict]:
@@ -42,9 +42,9 @@ class FormationBurns:
         """The chief's rows moved by whole orbits (same arguments of latitude) until their replicas on the
         deputy clear the deputy's committed burns."""
         period = self._grid(view)[3]
-        margin = 60 * NS
+        margin = 60 * NS_PER_S
         for k in range(64):
-            moved = [dict(r, t_ns=int(r["t_ns"] + round(k * period * NS))) for r in rows]
+            moved = [dict(r, t_ns=int(r["t_ns"] + round(k * period * NS_PER_S))) for r in rows]
             spans = [self._interval(view, r) for r in self._replicas(view, moved)]
             if not any(a < e + margin and s < b + margin for a, b in spans for s, e in self.reserved):
                 return moved
@@ -77,7 +77,7 @@ class FormationBurns:
                 half_arc = 0.5 * u_dot * self._duration_s(view, self.kd, abs(piece))
                 piece = dv[2] / pieces / (np.sin(half_arc) / half_arc)
             out += [dict(r, dv_r_mps=0.0, dv_t_mps=0.0, dv_n_mps=float(piece),
-                         t_ns=int(r["t_ns"] + round((j + in_plane) * period * NS))) for j in range(pieces)]
+                         t_ns=int(r["t_ns"] + round((j + in_plane) * period * NS_PER_S))) for j in range(pieces)]
         return out
 
     def _to_plan(self, view: FleetView, rows: list[dict]) -> Plan:
@@ -86,7 +86,7 @@ class FormationBurns:
         remembered (``reserved``) so later plans keep clear of them."""
         imp, burns = [], []
         free_at: dict[str, int] = {}
-        spacing_ns = int(self._grid(view)[3] / self.config.slots_per_orbit * NS)
+        spacing_ns = int(self._grid(view)[3] / self.config.slots_per_orbit * NS_PER_S)
         for r in sorted(rows, key=lambda r: (r["sat_id"], r["t_ns"])):
             sat = r["sat_id"]
             dv = np.array([r.get("dv_r_mps", 0.0), r.get("dv_t_mps", 0.0), r.get("dv_n_mps", 0.0)])
@@ -94,7 +94,7 @@ class FormationBurns:
             if mag <= 0:
                 continue
             duration = self._duration_s(view, view.ids.index(sat), mag)
-            start = max(int(r["t_ns"] - duration / 2 * NS), view.t_ns, free_at.get(sat, view.t_ns))
+            start = max(int(r["t_ns"] - duration / 2 * NS_PER_S), view.t_ns, free_at.get(sat, view.t_ns))
             if duration >= self.config.finite_burn_min_s:
                 d = dv / mag
                 burns.append({"sat_id": sat, "t_ns": start, "duration_s": duration, "thrust_n": float(view.thrust_n[
@@ -103,8 +103,8 @@ class FormationBurns:
             else:
                 start, duration = max(int(r["t_ns"]), free_at.get(sat, view.t_ns)), 0.0
                 imp.append(dict(r, t_ns=start))
-            end = start + int(np.ceil(duration * NS))
-            free_at[sat] = end + NS
+            end = start + int(np.ceil(duration * NS_PER_S))
+            free_at[sat] = end + NS_PER_S
             if sat == self.deputy:
                 self.reserved.append((start, end))
             if r["kind"] in ("formation", "breakup"):

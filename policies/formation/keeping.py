@@ -15,20 +15,18 @@ import dataclasses
 
 import numpy as np
 
-from policies.formation.model import NS, _safety_rows, gauss_roe_matrix
+from policies.formation.model import gauss_roe_matrix, safety_rows
 from policies.keeping import drag_along_track_mps2
 from policies.qp import L1ImpulsePlanner, QPSettings
+from sim.core.time import NS_PER_S
 from sim.engine import FleetView
-from sim.kernels.mean_elements import secular_rates
 from sim.kernels.roe import roe_stm_j2
+from sim.kernels.secular import secular_rates
 from sim.record.formation import orbit_min_rn_separation_m
 
 #: Plans aim inside the boxes by this factor (linear model, ADMM tolerance).
 SAFETY = 0.9
 PLAN_SETTINGS = QPSettings(eps_abs=2e-3, eps_rel=2e-3, eps_prim_inf=2e-4, eps_dual_inf=2e-4, rho=0.1, max_iter=4000)
-OUT_NAMES = ("da", "dlambda", "dex", "dey", "dix", "diy", "safe_minus", "safe_plus")
-
-
 class DeputyKeeping:
     """The deputy's ROE keeping plan (mixin of :class:`policies.formation.policy.FormationPolicy`)."""
 
@@ -66,7 +64,7 @@ class DeputyKeeping:
             phi = roe_stm_j2(chief, np.clip(dt, 0.0, None).ravel(), self.context.earth).reshape(dt.shape + (6, 6))
             b = gauss_roe_matrix(u_slots, n)  # (k, 6, 3)
             g = np.einsum("mkij,kjc->mikc", phi, b) * (dt > 0)[:, None, :, None]  # (m, 6, k, 3)
-            safe = _safety_rows(np.moveaxis(g, 1, -1), self.e_hat)  # (m, k, 3, 2)
+            safe = safety_rows(np.moveaxis(g, 1, -1), self.e_hat)  # (m, k, 3, 2)
             g = np.concatenate([g, np.moveaxis(safe, -1, 1)], axis=1)
             self._planners[key] = (tc, g)
         # a new solver per plan (the response is cached): no warm start carried over from earlier plans, so a
@@ -85,7 +83,7 @@ class DeputyKeeping:
         return y
 
     def _outputs(self, y: np.ndarray) -> np.ndarray:
-        return np.concatenate([y - self.target_m, _safety_rows(y, self.e_hat)], axis=-1)
+        return np.concatenate([y - self.target_m, safety_rows(y, self.e_hat)], axis=-1)
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.config
@@ -119,9 +117,9 @@ class DeputyKeeping:
         thrust = float(view.thrust_n[self.kd])
         if np.isfinite(thrust) and thrust > 0:
             dv_max = min(dv_max, 0.8 * (period / s) * thrust / float(view.mass_kg[self.kd]))
-        half = 0.5 * self._duration_s(view, self.kd, dv_max) * NS + 60 * NS
+        half = 0.5 * self._duration_s(view, self.kd, dv_max) * NS_PER_S + 60 * NS_PER_S
         for _ in range(4):  # slots must keep clear of the deputy's committed burns: else a later orbit
-            t_slot = view.t_ns + np.round((dt_w + np.arange(s * c.window_orbits) * period / s) * NS)
+            t_slot = view.t_ns + np.round((dt_w + np.arange(s * c.window_orbits) * period / s) * NS_PER_S)
             allowed = np.array([not any(t - half < b and a < t + half for a, b in taken) for t in t_slot])
             if allowed.sum() >= 2:
                 break
@@ -170,7 +168,7 @@ class DeputyKeeping:
             dv = plan.dv_mps[j]
             if np.abs(dv).sum() < floor:
                 continue
-            t_ns = view.t_ns + int(round((dt_w + j * period / s) * NS))
+            t_ns = view.t_ns + int(round((dt_w + j * period / s) * NS_PER_S))
             rows.append({"sat_id": self.deputy, "t_ns": t_ns, "dv_r_mps": float(dv[0]), "dv_t_mps": float(dv[1]),
                          "dv_n_mps": float(dv[2]), "kind": "formation", "policy": self.name})
         return rows

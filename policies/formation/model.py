@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-NS = 1_000_000_000
-
 
 def gauss_roe_matrix(u_rad, n_radps: float) -> np.ndarray:
     """Change of ``a roe`` (m) per unit RTN impulse (m/s) at chief argument of latitude ``u``: (..., 6, 3).
@@ -23,7 +21,7 @@ def gauss_roe_matrix(u_rad, n_radps: float) -> np.ndarray:
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2) / n_radps
 
 
-def _safety_rows(y: np.ndarray, e_hat: np.ndarray) -> np.ndarray:
+def safety_rows(y: np.ndarray, e_hat: np.ndarray) -> np.ndarray:
     """``(e . a de - a da, e . a de + a da)`` from ``a roe`` (..., 6): (..., 2)."""
     proj = y[..., 2] * e_hat[0] + y[..., 3] * e_hat[1]
     return np.stack([proj - y[..., 0], proj + y[..., 0]], axis=-1)

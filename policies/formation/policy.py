@@ -10,7 +10,7 @@ with ``t`` the direction of the relative inclination vector at the epoch and ``p
 angle, 0 for the parallel, passively safe helix). What the deputy does at each check:
 
 - it *replicates* every burn the chief's keeping plans (same time, same RTN dv), so the chief's drag
-  make-up and tube corrections leave the ROE unchanged to first order;
+  make-up and ground-track corrections leave the ROE unchanged to first order;
 - it predicts the free ROE drift with the J2 STM (:func:`sim.kernels.roe.roe_stm_j2`: de rotates at the
   perigee rate, ~ -3.5 deg/day at 97.4 deg) plus the differential drag, and when a component would leave
   its box (``de_box_m``, ``di_box_m``, ``along_track_box_m``, ``da_box_m``) or the safety bound would be
@@ -71,17 +71,38 @@ import numpy as np
 
 from policies.base import Param, PolicyBase, PolicyContext
 from policies.formation.burns import FormationBurns
-from policies.formation.keeping import OUT_NAMES, PLAN_SETTINGS, SAFETY, DeputyKeeping
-from policies.formation.model import NS, gauss_roe_matrix
+from policies.formation.keeping import DeputyKeeping
 from policies.formation.summary import formation_summary
 from policies.keeping import AbsolutePolicy
 from sim.core.errors import ConfigError
+from sim.core.time import NS_PER_S
 from sim.engine import FleetView, Plan
 from sim.kernels.roe import roe_from_mean
 from sim.record.formation import orbit_min_rn_separation_m
 
-__all__ = ["NS", "OUT_NAMES", "PLAN_SETTINGS", "SAFETY", "FormationConfig", "FormationPolicy", "formation_summary",
-           "gauss_roe_matrix"]
+#: The radial-normal separation the formation policy holds when neither its ``min_rn_separation_m`` key nor the
+#: ``[formation]`` section gives one, m: the limit of the bundled TanDEM-X helix (``tandem_x.toml``), kept as the
+#: policy's default since the policy was written (the e/i-vector separation of the helix, D'Amico & Montenbruck,
+#: JGCD 29(3), 2006, is what keeps the pair above it).
+DEFAULT_MIN_RN_SEPARATION_M = 150.0
+
+
+def separation_limit_m(key_m: float | None, formation) -> float:
+    """The radial-normal separation limit the formation policy holds, m: the policy's ``min_rn_separation_m`` key
+    if given, else the ``[formation]`` section's if it gives one, else :data:`DEFAULT_MIN_RN_SEPARATION_M`.
+
+    One meaning throughout: a limit is *not given* when the policy key is ``None`` (its default; the key itself
+    must be > 0) or the section's ``min_rn_separation_m`` is 0 (its default, which the recorded formation table
+    reads the same way: no ``rn_limit_m`` column). A policy keeping a helix always holds a limit, so "not given"
+    means the default here, never "no limit".
+
+    >>> separation_limit_m(None, None), separation_limit_m(200.0, None)
+    (150.0, 200.0)
+    """
+    if key_m is not None:
+        return float(key_m)
+    section_m = getattr(formation, "min_rn_separation_m", 0.0) or 0.0
+    return float(section_m) if section_m > 0 else DEFAULT_MIN_RN_SEPARATION_M
 
 
 @dataclass(frozen=True)
@@ -132,7 +153,7 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
         Param("da_hold_m", 0.05, "|a da| allowed after a plan's last burn (a da drifts a dlambda by "
               "-3/2 n a da per second), m", lo=0.0, lo_open=True),
         Param("min_rn_separation_m", None, "radial-normal separation limit, m (default: the [formation] "
-              "section's, else 150 m)", lo=0.0, lo_open=True),
+              "section's, else 150 m)", lo=0.0, lo_open=True),  # the fallback: separation_limit_m
         Param("safety_margin_m", 10.0, "plans aim this far above the separation limit, m", lo=0.0),
         Param("chief_ground_track_tube_m", 250.0, "chief's ground-track tube when there is no [policy.absolute]",
               lo=0.0, lo_open=True),
@@ -155,8 +176,7 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
 
     def __init__(self, config: FormationConfig, context: PolicyContext) -> None:
         super().__init__(config, context)
-        scenario = context.extras.get("scenario")
-        form = context.extras.get("formation") or getattr(scenario, "formation", None)
+        form = context.formation
         if form is None:
             raise ConfigError("formation", "policy 'formation' needs a [formation] section (chief, deputy, ...)")
         for role in ("chief", "deputy"):
@@ -164,8 +184,7 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
                 raise ConfigError(f"formation.{role}", f"{getattr(form, role)!r} is not a satellite of the run")
         self.chief, self.deputy = form.chief, form.deputy
         self.kc, self.kd = context.ids.index(form.chief), context.ids.index(form.deputy)
-        limit = config.min_rn_separation_m or getattr(form, "min_rn_separation_m", 0.0) or 150.0
-        self.limit_m = float(limit)
+        self.limit_m = separation_limit_m(config.min_rn_separation_m, form)
         c0, d0 = context.nominal_mean[self.kc], context.nominal_mean[self.kd]
         roe0 = roe_from_mean(c0, d0)
         theta = float(np.arctan2(roe0[5], roe0[4])) if np.hypot(roe0[4], roe0[5]) > 0 else np.pi / 2
@@ -174,9 +193,8 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
         self.target_m = np.array([0.0, float(form.along_track_m or 0.0),
                                   form.a_de_m * np.cos(theta + phase), form.a_de_m * np.sin(theta + phase),
                                   form.a_di_m * np.cos(theta), form.a_di_m * np.sin(theta)])
-        self.faults = tuple(f for f in getattr(scenario, "faults", ()) if f.kind == "thruster_outage")
-        absolute_cfg = (getattr(scenario.policy, "configs", {}).get("absolute") if scenario is not None
-                        and scenario.policy is not None else None)
+        self.faults = tuple(f for f in context.faults if f.kind == "thruster_outage")
+        absolute_cfg = context.policy_configs.get("absolute")
         if absolute_cfg is None:
             absolute_cfg = AbsolutePolicy.make_config({"ground_track_tube_m": config.chief_ground_track_tube_m})
         sl = [self.kc]
@@ -234,9 +252,7 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
         return out
 
     def _thruster_out(self, sat_id: str, t_ns: int) -> bool:
-        t_s = t_ns / NS
-        return any(f.sat_id == sat_id and (f.start_s or 0.0) <= t_s < (f.end_s if f.end_s is not None else np.inf)
-                   for f in self.faults)
+        return any(f.sat_id == sat_id and f.is_outage_at(t_ns) for f in self.faults)
 
     # ------------------------------------------------------------------ check
     def check(self, view: FleetView) -> Plan:
@@ -290,11 +306,12 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
         dt1 = np.mod(u1 - u_now - 60.0 * u_dot, 2 * np.pi) / u_dot + 60.0
         drift_mps = 3.0 * c.breakup_dv_mps  # |a dlambda'| = 3/2 n |a da|, a da = 2 dv / n
         half_orbits = max(0.0, float(np.ceil(c.breakup_along_track_m / drift_mps / period - 0.5))) + 0.5
-        t1 = view.t_ns + int(round(dt1 * NS))
-        t2 = t1 + int(round(half_orbits * period * NS))
+        t1 = view.t_ns + int(round(dt1 * NS_PER_S))
+        t2 = t1 + int(round(half_orbits * period * NS_PER_S))
         rows = [{"sat_id": by, "t_ns": t, "dv_r_mps": 0.0, "dv_t_mps": dv, "dv_n_mps": 0.0, "kind": "breakup",
                  "policy": self.name} for t, dv in ((t1, c.breakup_dv_mps), (t2, -c.breakup_dv_mps))]
-        self.breakup = {"t_ns": int(view.t_ns), "by": by, "t_end_ns": int(t2), "resume_chief_ns": int(t2 + period * NS)}
+        self.breakup = {"t_ns": int(view.t_ns), "by": by, "t_end_ns": int(t2),
+                        "resume_chief_ns": int(t2 + period * NS_PER_S)}
         self._events.append(("formation_breakup", f"thruster outage on {self.deputy if out_d else self.chief}: "
                              f"{by} drifts to {c.breakup_along_track_m:.0f} m along-track with two "
                              f"{c.breakup_dv_mps:.3f} m/s burns {half_orbits:.1f} orbits apart", by))

@@ -3,8 +3,8 @@
 The keeping plans are LPs: minimise ``sum_jc w_j |dv_jc|`` subject to ``lower <= free + G dv <= upper`` on every
 constrained row and ``|dv_jc| <= dv_max``. :class:`policies.qp.impulse.L1ImpulsePlanner` solves them with
 OSQP (with a small quadratic term that makes the optimum unique), which is fast for the usual plan with one
-binding row but can stall on degenerate problems with many nearly parallel binding rows (a plane window or a
-ground-track tube constrained at many checks and arguments of latitude). :func:`l1_plan` solves the same LP
+binding row but can stall on degenerate problems with many nearly parallel binding rows (a plane box or a
+ground-track box constrained at many checks and arguments of latitude). :func:`l1_plan` solves the same LP
 with the dual simplex of HiGHS (``scipy.optimize.linprog``), exactly, in the split ``dv = p - m``,
 ``p, m >= 0`` (Dantzig's reformulation of an absolute-value objective).
 """

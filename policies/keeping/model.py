@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.core.constants import EarthModel
+from sim.kernels.elements import wrap_pi
 from sim.kernels.linear import (
     constant_acceleration_response,
     cylindrical_to_element_differences,
@@ -51,8 +52,8 @@ from sim.kernels.linear import (
     secular_drift_response,
     state_transition_matrix,
 )
-from sim.kernels.mean_elements import secular_rates
 from sim.kernels.roe import roe_stm_j2
+from sim.kernels.secular import secular_rates
 
 OUTPUTS = ("along_m", "da_m", "dex", "dey", "di_rad", "draan_rad")
 COMPONENTS = {"r": 0, "t": 1, "n": 2}
@@ -131,7 +132,7 @@ def check_orbits(max_orbits: int, plane_orbits: int = 0) -> np.ndarray:
     overshoot peaks), then uniformly to ``max_orbits`` with at most ~64 further rows (so the last
     constrained row is within 1/64 of any horizon: the horizon's end is where the box binds); with
     ``plane_orbits > max_orbits``, 32 more checks up to ``plane_orbits`` for the plane outputs (whose
-    horizon is longer, see :meth:`policies.keeping.absolute.AbsolutePolicy._plane_horizon`)."""
+    horizon is longer, see :meth:`policies.keeping.outputs.BoxedOutputs.plane_horizon`)."""
     step = max(1, int(np.ceil(max_orbits / 64)))
     later = np.arange(3, max_orbits + 1, step, dtype=float)
     out = [np.arange(1, 9) / 4.0, later]
@@ -178,14 +179,6 @@ class Grid:
     def check_times_s(self) -> np.ndarray:
         return check_orbits(self.max_orbits, self.plane_orbits) * self.period_s
 
-    @property
-    def n_checks(self) -> int:
-        return int(self.check_times_s.size)
-
-    @property
-    def v0_mps(self) -> float:
-        return float(np.sqrt(self.mu_m3ps2 / self.r0_m))
-
     def response(self, components: tuple[str, ...], outputs: tuple[int, ...] | None = None) -> np.ndarray:
         """Response ``(m, n_out, k, c)`` of the tracked outputs (indices into :data:`OUTPUTS`) to unit
         impulses (per m/s) at the slots, at the checks.
@@ -204,7 +197,7 @@ class Grid:
         times the model's; the J2 transition is taken over the real interval and the Keplerian one Baranov's
         model has over the model interval, so that the phase drift of ``da`` is the real one (the two differ by
         ``-3/2 n da (time_scale - 1) dt``, the same order as the J2 part). This is what lets an inclination change
-        hold a node window (and a sun-synchronous node's local time), and what tells the planner that an
+        hold a node box (and a sun-synchronous node's local time), and what tells the planner that an
         inclination error left alone keeps moving the node.
 
         ``node_from_da = False`` drops the ``da`` term of the node (the keeping policies): it is
@@ -252,7 +245,7 @@ def deviation_state(mean_sat: np.ndarray, mean_ref: np.ndarray, r0_m: float, mu_
     The reference frame is the reference's plane; ``u_ref`` its mean argument of latitude.
     """
     d = np.array(mean_sat, dtype=float) - mean_ref
-    d[:, 4:] = np.mod(d[:, 4:] + np.pi, 2 * np.pi) - np.pi
+    d[:, 4:] = wrap_pi(d[:, 4:])
     d[:, 1] = mean_sat[:, 1] - mean_ref[:, 1]
     d[:, 2] = mean_sat[:, 2] - mean_ref[:, 2]
     return element_differences_to_cylindrical(r0_m, mu_m3ps2, d, mean_ref[:, 3], mean_ref[:, 5], latitude="mean")
@@ -280,14 +273,6 @@ def j2_rate_differences(mean_sat: np.ndarray, mean_ref: np.ndarray, earth) -> tu
     n_ref = np.sqrt(earth.mu_m3ps2 / a_ref**3)
     kepler = -1.5 * n_ref * (mean_sat[:, 0] - a_ref) / a_ref
     return (rs[:, 5] - rr[:, 5]) - kepler, rs[:, 4] - rr[:, 4]
-
-
-def plane_drift_coefficients(mean_ref: np.ndarray, earth) -> tuple[np.ndarray, np.ndarray]:
-    """``(d raan_dot / d i, d (alpha_dot + cos i_ref raan_dot) / d i)`` (n,), 1/s: the inclination columns of
-    :class:`J2Coupling` at the references (the phase measured with the reference's fixed ``cos i_ref``, as the
-    along-track output is)."""
-    c = J2Coupling.at(mean_ref[:, 0], mean_ref[:, 3], earth)
-    return c.raan_per_i, c.phase_per_i
 
 
 def free_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s: np.ndarray, x_now: np.ndarray,
@@ -368,10 +353,10 @@ def along_track_drift(r0_m: float, mu_m3ps2: float, i_ref_rad: float, t_checks_s
     return out
 
 
-#: Arguments of latitude (half an orbit: the other half mirrors it) at which the ground-track tube is
+#: Arguments of latitude (half an orbit: the other half mirrors it) at which the ground-track box is
 #: constrained; the largest of ``|A sin u + B cos u|`` over six samples is within 1/cos(15 deg) = 3.5 % of the
 #: amplitude.
-TUBE_U_RAD = np.pi * np.arange(6) / 6.0
+GROUND_TRACK_U_RAD = np.pi * np.arange(6) / 6.0
 
 
 def ground_track_offset_m(along_m, di_rad, draan_rad, a_m, i_rad, n_radps, u_rad, earth, with_along: bool = True):
@@ -408,9 +393,3 @@ def ground_track_offset_m(along_m, di_rad, draan_rad, a_m, i_rad, n_radps, u_rad
     num = f * col(di_rad) * su - si * cu * node
     return earth.re_m * num / np.sqrt(f * f + (q * si * cu) ** 2)
 
-
-def parabolic_cycle_s(box_half_width_m: float, n_radps, a_dot_mps) -> np.ndarray:
-    """Along-track keeping cycle ``T = sqrt(32 W / (3 n |a_dot|))`` (drift from one box edge to the other
-    and back under constant decay ``a_dot``), s."""
-    with np.errstate(divide="ignore"):
-        return np.sqrt(32.0 * box_half_width_m / (3.0 * n_radps * np.abs(a_dot_mps)))

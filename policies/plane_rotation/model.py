@@ -96,14 +96,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.kernels.elements import wrap_pi
+
 #: The report's eps is 3 J2 / 2 (0.001623 for its J2).
 EPS_PER_J2 = 1.5
 TWO_PI = 2.0 * np.pi
-
-
-def wrap_pi(angle_rad):
-    """Wrap angles to [-pi, pi)."""
-    return np.mod(np.asarray(angle_rad, dtype=float) + np.pi, TWO_PI) - np.pi
 
 
 # -- variable-mass thrust (eqs. 2.4, 2.5, 2.20-2.24) ---------------------------------------------------

@@ -47,16 +47,13 @@ from scipy.optimize import brentq, minimize_scalar
 from policies.plane_rotation import model as M
 from policies.plane_rotation.time import LinearTime, MeanElementTime
 from sim.core.constants import EarthModel
+from sim.core.errors import PlanError
 
 G0_MPS2 = 9.80665
 #: Largest fraction of the mass a burn may use (beyond it the plan is infeasible).
 MAX_MASS_FRACTION = 0.9
 #: A root of J is accepted only where |J| is continuous (not the wrap at +-pi), rad.
 ROOT_CONTINUITY_RAD = 0.3
-
-
-class PlanError(ValueError):
-    """No burn of the requested kind meets the target (the message says why)."""
 
 
 @dataclass(frozen=True)

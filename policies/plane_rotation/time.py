@@ -16,7 +16,7 @@
   argument of latitude and the twice-per-revolution terms (``~eps``), leaving O(eps^2) and the (ignored)
   change of the J2 rates by the burn itself.
 
-Both are objects with ``v(t)``, ``rate(t) = dv/dt``, ``t_of_v(v)``, ``arc_time(t, dv)`` (the flight time
+Both are objects with ``v(t)``, ``rate(t) = dv/dt``, ``arc_time(t, dv)`` (the flight time
 over the arc ``dv`` starting at ``t``) and ``radius_m(t)`` (``r0``, or the osculating radius of the mean
 model), in seconds, radians and metres. The planner scales the thrust into the plane equations with them,
 ``k_z = a_n r^3 / h^2 = a_n / (rate^2 r)``.
@@ -27,12 +27,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from sim.kernels.mean_elements import (
-    cartesian_to_mean,
-    mean_to_osculating,
-    mean_to_true_latitude_elements,
-    secular_rates,
-)
+from sim.kernels.mean_elements import cartesian_to_mean, mean_to_osculating, mean_to_true_latitude_elements
+from sim.kernels.secular import secular_rates
 
 #: Sample spacing of the mean-element time table, s (the short-period terms have a half-orbit period).
 TABLE_STEP_S = 20.0
@@ -56,9 +52,6 @@ class LinearTime:
 
     def rate(self, t_s) -> float:
         return self.nu0
-
-    def t_of_v(self, v_rad):
-        return self.t0 + np.asarray(v_rad, dtype=float) / self.nu0
 
     def arc_time(self, t_s: float, dv_rad: float) -> float:
         return float(dv_rad) / self.nu0
@@ -108,9 +101,6 @@ class MeanElementTime:
 
     def rate(self, t_s) -> float:
         return float(self._dv(t_s))
-
-    def t_of_v(self, v_rad):
-        return self._t(v_rad)
 
     def arc_time(self, t_s: float, dv_rad: float) -> float:
         return float(self._t(self._v(t_s) + dv_rad)) - float(t_s)

@@ -1,9 +1,10 @@
-"""Compatibility facade: the OSQP helper and the L1 impulsive planner under their historical path.
+"""The OSQP helper and the L1 (fuel-optimal) impulsive planner every planning policy uses.
 
-The code lives in :mod:`policies.qp.solver` (the one OSQP helper: :class:`QPSettings`,
-:class:`QPResult`, :class:`QPProblem`) and :mod:`policies.qp.impulse` (the fuel-optimal
-formulation: :func:`candidate_slots`, :class:`ImpulsePlan`, :class:`L1ImpulsePlanner`); this module
-only re-exports them so ``from policies.qp import ...`` keeps working.
+:mod:`.solver` is the one place ``osqp`` is called: :class:`QPProblem` (a problem with a fixed sparsity
+pattern, updated in place and warm-started), :class:`QPSettings`, :class:`QPResult`. :mod:`.impulse` builds
+the L1 impulse problem on it: :class:`L1ImpulsePlanner` (``min sum w |dv|`` subject to boxes on the predicted
+outputs, per-slot limits and allowed slots; batch solves, warm starts a checkpoint can save),
+:class:`ImpulsePlan`, and :func:`candidate_slots`. Import from here: ``from policies.qp import L1ImpulsePlanner``.
 """
 
 from __future__ import annotations

@@ -158,6 +158,19 @@ class L1ImpulsePlanner:
         self._q_cost, self._reg = q, float(regularisation)
         self._g = flat.copy()
 
+    def warm_start(self) -> dict | None:
+        """Where the next solve starts, JSON-able (``{"x", "y", "sv"}``: OSQP's primal and dual point and the
+        impulse scale they are in), for a checkpoint; ``None`` before the first good solve."""
+        point = self._qp.warm_start_point
+        if point is None:
+            return None
+        return {"x": point[0].tolist(), "y": point[1].tolist(), "sv": self._sv}
+
+    def restore_warm_start(self, x, y, sv: float) -> None:
+        """Continue from a checkpointed :meth:`warm_start` (a resumed run then plans bit-identically)."""
+        self._qp.set_warm_start(np.asarray(x), np.asarray(y))
+        self._sv = float(sv)
+
     def _assemble(self, flat: np.ndarray) -> sp.csc_matrix:
         """``A = [[Gs, -Gs], [I], [slot L1 rows]]`` with ``Gs`` the row-scaled kept rows of ``G``,
         stored on the fixed pattern (explicit zeros kept)."""

@@ -269,10 +269,6 @@ class QPProblem:
         """Start the next solve from ``x`` (n,) and ``y`` (m,) instead of the last good solution."""
         self._good = (_vector(x, self.n, "x", allow_inf=False), _vector(y, self.m, "y", allow_inf=False))
 
-    def reset_warm_start(self) -> None:
-        """Forget the last good solution: the next solve starts from zero."""
-        self._good = None
-
     def solve(self) -> QPResult:
         """Solve from the last good solution (or zero); never raises on solver failure."""
         x0, y0 = self._good if self._good is not None else (np.zeros(self.n), np.zeros(self.m))

@@ -18,9 +18,9 @@ import numpy as np
 from sim.conjunction.pc import PcStatus, cov_rtn_to_eci, probability_of_collision
 from sim.conjunction.screen import Encounters
 from sim.io.ccsds import Cdm, CdmObject
-from sim.io.imports import eme2000_to_teme_matrix
 from sim.kernels.frames import rtn_basis
 from sim.kernels.roe import min_rn_separation_m, roe_from_mean
+from sim.kernels.rotations import eme2000_to_teme_matrix
 
 
 def rtn_covariance_m2(sigma_rtn_m, sigma_growth_rtn_mps, dt_s) -> np.ndarray:
@@ -91,7 +91,7 @@ def encounter_cdm(enc: Encounters, k: int, names: tuple[str, str], epoch, cov1_r
 
     The states are rotated from keepsim's inertial frame (TEME of the scenario ``epoch``, held fixed over the
     run; see README "Forces, frames and time") to EME2000 with the IAU-76/80 matrix of that epoch
-    (:func:`sim.io.imports.eme2000_to_teme_matrix`, ~2 m at LEO radius), so ``REF_FRAME = EME2000`` is true.
+    (:func:`sim.kernels.rotations.eme2000_to_teme_matrix`, ~2 m at LEO radius), so ``REF_FRAME = EME2000`` is true.
     The RTN covariances and the relative RTN state do not depend on the inertial frame. ``created`` (default:
     the time of writing, UTC) is the CDM's CREATION_DATE.
     """

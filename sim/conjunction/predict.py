@@ -23,12 +23,12 @@ import numpy as np
 
 from sim.conjunction.assess import encounter_pc, needs_action, rtn_covariance_m2
 from sim.conjunction.screen import Encounters, ScreeningVolume, band_overlap, screen_grid
+from sim.core.time import NS_PER_S
 from sim.engine import apply_impulse
 from sim.io.tle import Catalogue, propagate_catalogue
 from sim.kernels.elements import cartesian_to_nonsingular
 from sim.propagation.fleet import propagate_states
 
-NS = 1_000_000_000
 #: Margin of the catalogue pre-filter on SGP4 mean perigee/apogee (short-period terms, decay), m.
 BAND_MARGIN_M = 30_000.0
 
@@ -142,7 +142,7 @@ def pending_impulses(queue_items: list[dict], index: dict[str, int], state_eci: 
         if d.get("sat_id") not in index:
             continue
         k = index[d["sat_id"]]
-        t_rel = (int(e["t_ns"]) - int(t_now_ns)) / NS
+        t_rel = (int(e["t_ns"]) - int(t_now_ns)) / NS_PER_S
         if e["kind"] == "manoeuvre":
             out.append((k, t_rel, np.asarray(d["dv_rtn_mps"], dtype=float)))
         elif e["kind"] == "resolve_latitude":

@@ -54,3 +54,12 @@ class ScenarioError(KeepsimError, ValueError):
             messages = [messages]
         self.messages: tuple[str, ...] = tuple(str(m) for m in messages)
         super().__init__("\n".join(self.messages))
+
+
+class PlanError(KeepsimError, ValueError):
+    """A plan that cannot be made or is not valid.
+
+    Raised by the engine when a policy returns a malformed plan (the message names the row and column; the
+    check is logged as a ``plan_rejected`` event and the run goes on) and by planners that find no burn
+    meeting their target (the message says why; e.g. :mod:`policies.plane_rotation`).
+    """

@@ -38,19 +38,15 @@ def parse_epoch_utc(text: str) -> np.datetime64:
     return np.datetime64(parsed.isoformat(), "ns")
 
 
-def format_epoch_utc(epoch: np.datetime64) -> str:
-    """``datetime64`` -> ``YYYY-MM-DDTHH:MM:SS.fffZ``."""
-    return str(np.datetime_as_string(np.datetime64(epoch, "ms"), unit="ms")) + "Z"
+def as_epoch(epoch) -> np.datetime64:
+    """A UTC epoch as ``datetime64[ns]``, given as a ``datetime64`` or an ISO-8601 string (:func:`parse_epoch_utc`):
+    the one spelling the kernels accept for an epoch argument."""
+    return parse_epoch_utc(epoch) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
 
 
 def seconds_to_ns(t_s) -> np.ndarray:
     """Float seconds -> int64 nanoseconds (rounded to the nearest ns)."""
     return np.round(np.asarray(t_s, dtype=float) * NS_PER_S).astype(np.int64)
-
-
-def ns_to_seconds(t_ns) -> np.ndarray:
-    """int64 nanoseconds -> float seconds."""
-    return np.asarray(t_ns, dtype=np.int64) / NS_PER_S
 
 
 def julian_date_utc(epoch: np.datetime64) -> float:
@@ -70,14 +66,6 @@ def gmst_rad(epoch: np.datetime64, t_s=0.0) -> np.ndarray:
     sec = (67310.54841 + (876600.0 * 3600.0 + 8640184.812866) * t_ut1
            + 0.093104 * t_ut1**2 - 6.2e-6 * t_ut1**3)
     return np.mod(np.deg2rad(sec / 240.0), 2.0 * np.pi)
-
-
-def day_of_year(epoch: np.datetime64, t_s=0.0) -> np.ndarray:
-    """Fractional day of year (1.0 at 1 January 00:00 UTC)."""
-    ep = np.datetime64(epoch, "ns")
-    year_start = ep.astype("datetime64[Y]").astype("datetime64[ns]")
-    return 1.0 + (float((ep - year_start) / np.timedelta64(1, "ns")) / 86400e9
-                  + np.asarray(t_s, dtype=float) / 86400.0)
 
 
 #: Leap seconds: (first UTC day in force, TAI - UTC in s), IERS Bulletin C; none announced after 2017

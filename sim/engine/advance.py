@@ -6,25 +6,28 @@ density fit's altitude span and validity and by ``MAX_STEP_S`` (:mod:`sim.propag
 the mean-element fast path); satellites near the reentry floor are propagated one at a time with
 dense output and the crossing of the floor is root-found.
 
-:class:`FleetAdvance` is a mixin of :class:`sim.engine.simulation.Simulation`: its methods rely on the attributes
-set in ``Simulation.__init__`` (``fleet``, ``force``, ``config``, ``t_ns``, ``t_sat_ns``, ``fit``,
-``burning``, ``burn``) and on ``Simulation._retire``.
+:class:`FleetPropagator` is a component of :class:`sim.engine.simulation.Simulation`: it acts on the
+run's :class:`sim.engine.state.EngineState` (fleet, clocks, fits, burns in progress) and retires the
+satellites that reenter or whose propagation fails (an event each).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from sim.core.time import NS_PER_S as NS
 from sim.engine.events import locate_roots
 from sim.engine.fleet import ACTIVE, FAILED, REENTERED
+from sim.engine.recorders import Recorders
+from sim.engine.row_memo import RowMemo
+from sim.engine.state import EngineState
 from sim.kernels.elements import cartesian_to_nonsingular
 from sim.kernels.frames import geodetic_lat_lon_height
 from sim.kernels.mean_elements import mean_to_cartesian
-from sim.propagation.fleet import FIT_MARGIN_M, altitude_span_m, pack_ephemeris_pars
+from sim.propagation.fleet import FIT_MARGIN_M, ForceModel, altitude_span_m, pack_ephemeris_pars
 from sim.propagation.mean import osculating_a_offset_m, propagate_mean
 from sim.propagation.numerical import STATUS_OK, propagate_fleet
 
-NS = 1_000_000_000
 #: Longest single propagation call, s (keeps density fits and dense output local).
 MAX_STEP_S = 86400.0
 #: Smallest group sharing one clock and one span that the mean-element fast path takes; smaller groups
@@ -34,41 +37,66 @@ MAX_STEP_S = 86400.0
 MEAN_MIN_GROUP = 16
 
 
-class FleetAdvance:
-    """Propagation of the fleet's satellites to an event time (a mixin of :class:`sim.engine.simulation.Simulation`)."""
+class FleetPropagator:
+    """Propagation of the fleet's satellites to event times, acting on ``state``.
 
-    def _advance_to(self, t_ns: int, idx: np.ndarray | None = None) -> None:
+    Parameters
+    ----------
+    state : the run's state (fleet, clocks, density fits, burns in progress).
+    force : force model (Earth, atmosphere, third bodies, tolerance).
+    config : :class:`sim.engine.simulation.EngineConfig` (reentry floor, detector, fidelity).
+    theory_mean : memo of the mean elements of the engine's own theory (the fast path's conversions).
+    recorders : where the retirement events go.
+    """
+
+    def __init__(self, state: EngineState, force: ForceModel, config, theory_mean: RowMemo,
+                 recorders: Recorders) -> None:
+        self.state = state
+        self.force = force
+        self.config = config
+        self.theory_mean = theory_mean
+        self.recorders = recorders
+
+    def retire(self, k: int, status: int, t_ns: int, kind: str, message: str) -> None:
+        """Take satellite ``k`` out of the run at ``t_ns`` (``status`` REENTERED or FAILED), with an event."""
+        f = self.state.fleet
+        f.status[k] = status
+        f.retired_ns[k] = t_ns
+        self.state.burns.burning[k] = False
+        self.recorders.event(t_ns, f.ids[k], kind, message, np.linalg.norm(f.state_eci[k, :3]) - self.force.earth.re_m)
+
+    def advance_to(self, t_ns: int, idx: np.ndarray | None = None) -> None:
         """Bring satellites ``idx`` (default: every active one) to ``t_ns``.
 
         Each satellite has its own clock (``t_sat_ns``): an event that concerns one satellite (a burn)
         advances only that one; fleet-wide events (samples, policy checks) synchronise everybody.
         Satellites with different clocks still share SIMD batches (one span per lane).
         """
-        f = self.fleet
+        f = self.state.fleet
         if idx is None:
             idx = np.flatnonzero(f.status == ACTIVE)
-        self._advance_each(idx, np.full(idx.size, t_ns, dtype=np.int64))
-        self.t_ns = max(self.t_ns, t_ns)
+        self.advance_each(idx, np.full(idx.size, t_ns, dtype=np.int64))
+        self.state.t_ns = max(self.state.t_ns, t_ns)
 
-    def _advance_each(self, idx: np.ndarray, t_ns: np.ndarray) -> None:
+    def advance_each(self, idx: np.ndarray, t_ns: np.ndarray) -> None:
         """Bring each satellite ``idx[j]`` to its own time ``t_ns[j]`` (in shared batches); the engine's
         clock is left alone (the scheduler uses this to bring satellites to their next burns at once)."""
-        f = self.fleet
+        f = self.state.fleet
         t_ns = np.asarray(t_ns, dtype=np.int64)
-        keep = (f.status[idx] == ACTIVE) & (self.t_sat_ns[idx] < t_ns)
+        keep = (f.status[idx] == ACTIVE) & (self.state.t_sat_ns[idx] < t_ns)
         idx, t_ns = idx[keep], t_ns[keep]
         for thrust in (False, True):
-            sel = self.burning[idx] == thrust
+            sel = self.state.burns.burning[idx] == thrust
             if np.any(sel):
                 self._advance_group(idx[sel], t_ns[sel])
 
     def _advance_group(self, g: np.ndarray, t_end: np.ndarray) -> None:
         """Propagate satellites of one burn state from their own clocks to their times ``t_end`` (n,) (steps
         limited per satellite by the density fit's span and validity and by ``MAX_STEP_S``)."""
-        f = self.fleet
-        thrust = bool(self.burning[g[0]])
+        f = self.state.fleet
+        thrust = bool(self.state.burns.burning[g[0]])
         while g.size:
-            t0 = self.t_sat_ns[g]
+            t0 = self.state.t_sat_ns[g]
             lo, hi = altitude_span_m(f.state_eci[g], self.force.earth)
             self._refresh_fits(g, lo, hi, t0)
             remaining = (t_end - t0) / NS
@@ -80,8 +108,8 @@ class FleetAdvance:
                 self._propagate_group(g[~near], dt_s[~near], thrust, t0[~near])
             for j in np.flatnonzero(near):  # rare: one at a time, with dense output and root finding
                 self._propagate_watching_floor(g[j:j + 1], float(dt_s[j]), thrust, int(t0[j]))
-            self.t_sat_ns[g] = np.where(f.status[g] == ACTIVE, t_stop, self.t_sat_ns[g])
-            going = (f.status[g] == ACTIVE) & (self.t_sat_ns[g] < t_end)
+            self.state.t_sat_ns[g] = np.where(f.status[g] == ACTIVE, t_stop, self.state.t_sat_ns[g])
+            going = (f.status[g] == ACTIVE) & (self.state.t_sat_ns[g] < t_end)
             g, t_end = g[going], t_end[going]
 
     def _dynamics(self, thrust: bool):
@@ -90,7 +118,7 @@ class FleetAdvance:
     def _initial_vector(self, sel: np.ndarray, thrust: bool, t0_ns) -> tuple[np.ndarray, np.ndarray | None]:
         """Initial states and runtime parameters of satellites ``sel`` whose clocks read ``t0_ns`` ((n,) or
         scalar, ns since the epoch: the ephemerides' time at the integrator's local time 0)."""
-        f = self.fleet
+        f = self.state.fleet
         dyn = self._dynamics(thrust)
         cols = [f.state_eci[sel]]
         if thrust:
@@ -103,12 +131,13 @@ class FleetAdvance:
         parts = []
         if self.force.drag:
             coef = f.cd_area_m2[sel] if thrust else f.cd_area_m2[sel] / f.mass_kg[sel]
-            parts.append(np.stack([coef, self.fit["h_ref_m"][sel], self.fit["c0"][sel], self.fit["c1"][sel],
-                                   self.fit["c2"][sel]], axis=1))
+            fits = self.state.fits
+            parts.append(np.stack([coef, fits.h_ref_m[sel], fits.c0[sel], fits.c1_per_m[sel], fits.c2_per_m2[sel]],
+                                  axis=1))
         if thrust:
-            b = self.burn
-            parts.append(np.stack([b["f_r"][sel], b["f_t"][sel], b["f_n"][sel], b["f_x"][sel], b["f_y"][sel],
-                                   b["f_z"][sel], b["mdot"][sel]], axis=1))
+            b = self.state.burns
+            parts.append(np.stack([b.thrust_r_n[sel], b.thrust_t_n[sel], b.thrust_n_n[sel], b.thrust_x_n[sel],
+                                   b.thrust_y_n[sel], b.thrust_z_n[sel], b.mdot_kgps[sel]], axis=1))
         if self.force.ephemeris:
             srp_coef = f.cr_area_m2[sel] if thrust else f.cr_area_m2[sel] / f.mass_kg[sel]
             t0_s = np.broadcast_to(np.asarray(t0_ns, dtype=np.int64), sel.shape) / NS
@@ -131,7 +160,7 @@ class FleetAdvance:
             if not numerical.any():
                 return
             sel, dt_s, t0_ns = sel[numerical], dt_s[numerical], t0_ns[numerical]
-        f = self.fleet
+        f = self.state.fleet
         dyn = self._dynamics(thrust)
         y0, pars = self._initial_vector(sel, thrust, t0_ns)
         res = propagate_fleet(dyn, y0, pars, dt_s, tol=self.force.tol)
@@ -143,8 +172,8 @@ class FleetAdvance:
         if dyn.drag_dv:
             f.drag_dv_mps[sel[ok]] += res.y_end[ok, names.index("drag_dv_mps")]
         for j in np.flatnonzero(~ok):
-            self._retire(sel[j], FAILED, int(t0_ns[j]), "numerical_failure",
-                         "non-finite state or integrator failure; satellite retired")
+            self.retire(sel[j], FAILED, int(t0_ns[j]), "numerical_failure",
+                        "non-finite state or integrator failure; satellite retired")
 
     def _propagate_group_mean(self, sel: np.ndarray, dt_s: float, t0_ns: int) -> None:
         """The fast path: osculating -> mean elements, semi-analytic mean propagation, back to osculating.
@@ -155,13 +184,13 @@ class FleetAdvance:
         drift in 90 days if left out).
         """
 
-        f = self.fleet
+        f = self.state.fleet
         force = self.force
         earth = force.earth
-        mean0 = self._theory_mean(sel, f.state_eci[sel])
+        mean0 = self.theory_mean(sel, f.state_eci[sel])
         ok0 = np.all(np.isfinite(mean0), axis=1)
         for k in sel[~ok0]:
-            self._retire(k, FAILED, t0_ns, "numerical_failure", "mean elements undefined (e >= 0.1?); retired")
+            self.retire(k, FAILED, t0_ns, "numerical_failure", "mean elements undefined (e >= 0.1?); retired")
         sel, mean0 = sel[ok0], mean0[ok0]
         if sel.size == 0:
             return
@@ -188,16 +217,17 @@ class FleetAdvance:
         for j in np.flatnonzero(~good):
             t_stop = getattr(traj, "t_stop_s", np.full(len(sel), t0_s + dt_s))[j]
             t_stop = t0_s + dt_s if not np.isfinite(t_stop) else t_stop
-            self._retire(sel[j], REENTERED, int(round(t_stop * NS)), "reentry",
-                         "mean perigee below the floor (mean-element fast path); satellite retired")
+            self.retire(sel[j], REENTERED, int(round(t_stop * NS)), "reentry",
+                        "mean perigee below the floor (mean-element fast path); satellite retired")
 
     def _refresh_fits(self, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_ns) -> None:
         """Redo the density fit of satellites that left their fit's altitude span or validity time."""
         if not self.force.drag:
             return
+        fits = self.state.fits
         t_s = np.broadcast_to(np.asarray(t_ns) / NS, idx.shape)
-        stale = ((lo < self.fit["lo"][idx]) | (hi > self.fit["hi"][idx]) | (t_s >= self.fit["until_s"][idx])
-                 | ~np.isfinite(self.fit["lo"][idx]))
+        stale = ((lo < fits.valid_lo_m[idx]) | (hi > fits.valid_hi_m[idx]) | (t_s >= fits.valid_until_s[idx])
+                 | ~np.isfinite(fits.valid_lo_m[idx]))
         k, t_k = idx[stale], t_s[stale]
         lo_k, hi_k = lo[stale] - 2 * FIT_MARGIN_M, hi[stale] + FIT_MARGIN_M
         while k.size:
@@ -205,29 +235,30 @@ class FleetAdvance:
             # (clocks differ between fleet-wide events) get the next fit from theirs
             t_fit = float(np.min(t_k))
             fit = self.force.atmosphere.local_fit(lo_k, hi_k, t_fit)
-            done = (t_k < fit.t_valid_until_s) | (t_k <= t_fit)
+            done = (t_k < fit.valid_until_s) | (t_k <= t_fit)
             kd = k[done]
-            self.fit["h_ref_m"][kd] = fit.h_ref_m[done]
-            self.fit["c0"][kd] = fit.c0[done]
-            self.fit["c1"][kd] = fit.c1_per_m[done]
-            self.fit["c2"][kd] = fit.c2_per_m2[done]
-            self.fit["lo"][kd] = np.maximum(fit.valid_lo_m, lo_k)[done]
-            self.fit["hi"][kd] = np.minimum(fit.valid_hi_m, hi_k)[done]
-            self.fit["until_s"][kd] = np.broadcast_to(fit.t_valid_until_s, done.shape)[done]
+            fits.h_ref_m[kd] = fit.h_ref_m[done]
+            fits.c0[kd] = fit.c0[done]
+            fits.c1_per_m[kd] = fit.c1_per_m[done]
+            fits.c2_per_m2[kd] = fit.c2_per_m2[done]
+            fits.valid_lo_m[kd] = np.maximum(fit.valid_lo_m, lo_k)[done]
+            fits.valid_hi_m[kd] = np.minimum(fit.valid_hi_m, hi_k)[done]
+            fits.valid_until_s[kd] = np.broadcast_to(fit.valid_until_s, done.shape)[done]
             k, t_k, lo_k, hi_k = k[~done], t_k[~done], lo_k[~done], hi_k[~done]
 
     def _fit_limited_span_s(self, idx: np.ndarray, lo: np.ndarray, t_ns) -> np.ndarray:
         """Longest step (n,) before a satellite's fit expires or it decays out of its fit's span."""
         if not self.force.drag:
             return np.full(idx.size, np.inf)
-        f = self.fleet
+        f = self.state.fleet
+        fits = self.state.fits
         t_s = np.asarray(t_ns) / NS
-        until = self.fit["until_s"][idx] - t_s
+        until = fits.valid_until_s[idx] - t_s
         r = np.linalg.norm(f.state_eci[idx, :3], axis=1)
-        dh = r - self.force.earth.re_m - self.fit["h_ref_m"][idx]
-        rho = np.exp(self.fit["c0"][idx] + dh * (self.fit["c1"][idx] + dh * self.fit["c2"][idx]))
+        dh = r - self.force.earth.re_m - fits.h_ref_m[idx]
+        rho = np.exp(fits.c0[idx] + dh * (fits.c1_per_m[idx] + dh * fits.c2_per_m2[idx]))
         rate = rho * f.cd_area_m2[idx] / f.mass_kg[idx] * np.sqrt(self.force.earth.mu_m3ps2 * r)
-        room = np.maximum(lo - self.fit["lo"][idx], 100.0)
+        room = np.maximum(lo - fits.valid_lo_m[idx], 100.0)
         with np.errstate(divide="ignore"):
             decay_span = np.where(rate > 0, 0.5 * room / np.where(rate > 0, rate, 1.0), np.inf)
         return np.maximum(np.minimum(until, decay_span), 1.0)
@@ -238,7 +269,7 @@ class FleetAdvance:
         The g-function is the altitude above the floor; its first decreasing root within the step is
         found to ``detector.threshold_s`` and the satellite is retired there (state at the crossing).
         """
-        f = self.fleet
+        f = self.state.fleet
         earth = self.force.earth
         dyn = self._dynamics(thrust)
         y0, pars = self._initial_vector(sel, thrust, t0_ns)
@@ -247,8 +278,8 @@ class FleetAdvance:
         floor = self.config.reentry_floor_m
         for j, k in enumerate(sel):
             if res.status[j] != STATUS_OK:
-                self._retire(k, FAILED, t0_ns, "numerical_failure",
-                             "non-finite state or integrator failure; satellite retired")
+                self.retire(k, FAILED, t0_ns, "numerical_failure",
+                            "non-finite state or integrator failure; satellite retired")
                 continue
 
             def g(t, j=j):
@@ -264,17 +295,18 @@ class FleetAdvance:
             if dyn.drag_dv:
                 f.drag_dv_mps[k] += y[names.index("drag_dv_mps")]
             if roots:
-                self._retire(k, REENTERED, t0_ns + int(round(t_c * NS)), "reentry",
-                             f"altitude fell below {floor / 1e3:.0f} km; satellite retired")
+                self.retire(k, REENTERED, t0_ns + int(round(t_c * NS)), "reentry",
+                            f"altitude fell below {floor / 1e3:.0f} km; satellite retired")
 
-    def _orbit_period_s(self, k: int) -> float:
-        a = cartesian_to_nonsingular(self.fleet.state_eci[k], self.force.earth.mu_m3ps2)[0]
+    def orbit_period_s(self, k: int) -> float:
+        """Keplerian period of satellite ``k``'s osculating orbit now, s."""
+        a = cartesian_to_nonsingular(self.state.fleet.state_eci[k], self.force.earth.mu_m3ps2)[0]
         return 2 * np.pi * np.sqrt(abs(a) ** 3 / self.force.earth.mu_m3ps2)
 
-    def _dense_single(self, k: int, dt_s: float):
+    def dense_single(self, k: int, dt_s: float):
         """Dense output of satellite ``k`` over ``dt_s`` from its own clock (not advancing it)."""
-        thrust = bool(self.burning[k])
-        y0, pars = self._initial_vector(np.array([k]), thrust, self.t_sat_ns[k])
+        thrust = bool(self.state.burns.burning[k])
+        y0, pars = self._initial_vector(np.array([k]), thrust, self.state.t_sat_ns[k])
         return propagate_fleet(self._dynamics(thrust), y0, pars, dt_s, tol=self.force.tol, dense=True)
 
 

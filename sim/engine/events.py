@@ -1,7 +1,10 @@
 """The discrete-event core: a heap of ``(t_ns, priority, seq, event)`` and g-function root location.
 
 The scheduler is a heap and nothing more (SimPy's model): events at the same nanosecond run in
-priority order, then in the order they were scheduled (``seq``), so a run is deterministic.
+priority order, then in the order they were scheduled (``seq``), so a run is deterministic. What an
+event is is an :class:`EventKind`; the engine maps each kind to one handler in a table built once
+(:class:`sim.engine.simulation.Simulation`; Orekit's ``EventHandler``), so adding an event is a member
+here, a handler and one table entry.
 
 Continuous conditions (altitude floor, node or latitude crossings, box exits) are *g-functions* of
 time located by root finding between checks (Orekit's detector model): :func:`locate_roots` samples
@@ -15,7 +18,7 @@ import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 
 import numpy as np
 from scipy.optimize import brentq
@@ -36,21 +39,46 @@ class Priority(IntEnum):
     END = 90
 
 
+class EventKind(StrEnum):
+    """What an event is (its value is the name checkpoints and queue snapshots store)."""
+
+    SAMPLE = "sample"
+    POLICY_CHECK = "policy_check"
+    TASK = "task"
+    MANOEUVRE = "manoeuvre"
+    RESOLVE_LATITUDE = "resolve_latitude"
+    BURN_START = "burn_start"
+    BURN_END = "burn_end"
+    FAULT = "fault"
+    SOLAR_ACTIVITY = "solar_activity"
+    END = "end"
+
+
+#: Events that concern one satellite (``data["sat_id"]``): only that satellite is propagated to the event time.
+SATELLITE_KINDS = frozenset({EventKind.MANOEUVRE, EventKind.BURN_START, EventKind.BURN_END,
+                             EventKind.RESOLVE_LATITUDE})
+#: Events that need no propagation at all.
+CLOCKLESS_KINDS = frozenset({EventKind.FAULT, EventKind.SOLAR_ACTIVITY})
+
+
 @dataclass(frozen=True)
 class Event:
-    """A scheduled event: ``kind`` names the handler, ``data`` is a small JSON-able payload."""
+    """A scheduled event: ``kind`` selects the handler, ``data`` is a small JSON-able payload."""
 
     t_ns: int
     priority: int
-    kind: str
+    kind: EventKind
     data: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", EventKind(self.kind))  # a name (from a snapshot) or a member
+
     def to_dict(self) -> dict:
-        return {"t_ns": int(self.t_ns), "priority": int(self.priority), "kind": self.kind, "data": self.data}
+        return {"t_ns": int(self.t_ns), "priority": int(self.priority), "kind": self.kind.value, "data": self.data}
 
     @staticmethod
     def from_dict(d: dict) -> Event:
-        return Event(int(d["t_ns"]), int(d["priority"]), str(d["kind"]), dict(d.get("data", {})))
+        return Event(int(d["t_ns"]), int(d["priority"]), EventKind(d["kind"]), dict(d.get("data", {})))
 
 
 class EventQueue:

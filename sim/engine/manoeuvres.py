@@ -14,15 +14,14 @@ Gaussian) and the pointing (angle, Gaussian, about a random axis normal to the b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from sim.core.constants import G0_MPS2
+from sim.core.errors import PlanError
 from sim.kernels.frames import rtn_to_eci
 
-IMPULSE_COLUMNS = ("sat_id", "t_ns", "dv_r_mps", "dv_t_mps", "dv_n_mps", "kind", "policy", "u_rad")
-BURN_COLUMNS = ("sat_id", "t_ns", "duration_s", "thrust_n", "attitude", "dir_1", "dir_2", "dir_3", "kind",
-                "policy")
 #: A planned impulse smaller than this is dropped (below any thruster's minimum impulse bit), m/s.
 MIN_DV_MPS = 1e-6
 
@@ -31,9 +30,33 @@ def _col(values, dtype):
     return np.asarray(values, dtype=dtype).reshape(-1)
 
 
+class _Table:
+    """A manoeuvre table: one array per column of ``SCHEMA`` (``column: (dtype, default)``; default None: a
+    row must give it), one row per manoeuvre."""
+
+    SCHEMA: ClassVar[dict[str, tuple]] = {}
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+    @classmethod
+    def from_rows(cls, rows: list[dict]):
+        """Build from dicts with the ``SCHEMA`` keys (those with a default optional)."""
+        if not rows:
+            return cls()
+        return cls(**{c: _col([r.get(c, default) for r in rows], dtype) for c, (dtype, default) in cls.SCHEMA.items()})
+
+    def rows(self) -> list[dict]:
+        return [{c: getattr(self, c)[k] for c in self.SCHEMA} for k in range(len(self))]
+
+
 @dataclass(frozen=True)
-class ImpulseTable:
+class ImpulseTable(_Table):
     """Impulsive manoeuvres (one row each). ``u_rad`` NaN means 'at t_ns'."""
+
+    SCHEMA: ClassVar[dict[str, tuple]] = {
+        "sat_id": (object, None), "t_ns": (np.int64, None), "dv_r_mps": (float, 0.0), "dv_t_mps": (float, 0.0),
+        "dv_n_mps": (float, 0.0), "kind": (object, "keeping"), "policy": (object, ""), "u_rad": (float, np.nan)}
 
     sat_id: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
     t_ns: np.ndarray = field(default_factory=lambda: np.array([], dtype=np.int64))
@@ -44,30 +67,18 @@ class ImpulseTable:
     policy: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
     u_rad: np.ndarray = field(default_factory=lambda: np.array([]))
 
-    def __len__(self) -> int:
-        return int(self.t_ns.size)
-
-    @staticmethod
-    def from_rows(rows: list[dict]) -> ImpulseTable:
-        """Build from dicts with the :data:`IMPULSE_COLUMNS` keys (``u_rad`` optional)."""
-        if not rows:
-            return ImpulseTable()
-        get = lambda k, d=None: [r.get(k, d) for r in rows]  # noqa: E731
-        return ImpulseTable(sat_id=_col(get("sat_id"), object), t_ns=_col(get("t_ns"), np.int64),
-                            dv_r_mps=_col(get("dv_r_mps", 0.0), float), dv_t_mps=_col(get("dv_t_mps", 0.0), float),
-                            dv_n_mps=_col(get("dv_n_mps", 0.0), float), kind=_col(get("kind", "keeping"), object),
-                            policy=_col(get("policy", ""), object), u_rad=_col(get("u_rad", np.nan), float))
-
-    def rows(self) -> list[dict]:
-        return [{c: getattr(self, c)[k] for c in IMPULSE_COLUMNS} for k in range(len(self))]
-
     def dv_rtn_mps(self) -> np.ndarray:
         return np.stack([self.dv_r_mps, self.dv_t_mps, self.dv_n_mps], axis=1)
 
 
 @dataclass(frozen=True)
-class BurnTable:
+class BurnTable(_Table):
     """Finite burns (one row each): constant thrust ``thrust_n`` for ``duration_s`` from ``t_ns``."""
+
+    SCHEMA: ClassVar[dict[str, tuple]] = {
+        "sat_id": (object, None), "t_ns": (np.int64, None), "duration_s": (float, None), "thrust_n": (float, None),
+        "attitude": (object, "rtn"), "dir_1": (float, 0.0), "dir_2": (float, 1.0), "dir_3": (float, 0.0),
+        "kind": (object, "keeping"), "policy": (object, "")}
 
     sat_id: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
     t_ns: np.ndarray = field(default_factory=lambda: np.array([], dtype=np.int64))
@@ -80,24 +91,8 @@ class BurnTable:
     kind: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
     policy: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
 
-    def __len__(self) -> int:
-        return int(self.t_ns.size)
 
-    @staticmethod
-    def from_rows(rows: list[dict]) -> BurnTable:
-        if not rows:
-            return BurnTable()
-        get = lambda k, d=None: [r.get(k, d) for r in rows]  # noqa: E731
-        return BurnTable(sat_id=_col(get("sat_id"), object), t_ns=_col(get("t_ns"), np.int64),
-                         duration_s=_col(get("duration_s"), float), thrust_n=_col(get("thrust_n"), float),
-                         attitude=_col(get("attitude", "rtn"), object), dir_1=_col(get("dir_1", 0.0), float),
-                         dir_2=_col(get("dir_2", 1.0), float), dir_3=_col(get("dir_3", 0.0), float),
-                         kind=_col(get("kind", "keeping"), object), policy=_col(get("policy", ""), object))
-
-    def rows(self) -> list[dict]:
-        return [{c: getattr(self, c)[k] for c in BURN_COLUMNS} for k in range(len(self))]
-
-
+IMPULSE_COLUMNS = tuple(ImpulseTable.SCHEMA)
 @dataclass(frozen=True)
 class Plan:
     """What a policy returns: impulses and finite burns (either may be empty), and optionally the times
@@ -111,8 +106,14 @@ class Plan:
         return len(self.impulses) + len(self.burns)
 
 
-class PlanError(ValueError):
-    """A policy returned an invalid plan (names the row and column)."""
+def _check_row(table, k: int, what: str, policy_name: str, known_ids, now_ns: int) -> str:
+    """Refuse row ``k`` of a plan's ``what`` table if its satellite is unknown or its time is past; its place."""
+    where = f"policy {policy_name!r}: {what} row {k}"
+    if table.sat_id[k] not in known_ids:
+        raise PlanError(f"{where}: sat_id: unknown satellite {table.sat_id[k]!r}")
+    if table.t_ns[k] < now_ns:
+        raise PlanError(f"{where}: t_ns: {table.t_ns[k]} is in the past (now {now_ns})")
+    return where
 
 
 def validate_plan(plan: Plan, known_ids: set[str], now_ns: int, policy_name: str,
@@ -125,11 +126,7 @@ def validate_plan(plan: Plan, known_ids: set[str], now_ns: int, policy_name: str
         if getattr(imp, name).shape != (len(imp),):
             raise PlanError(f"policy {policy_name!r}: impulses.{name}: expected {len(imp)} values")
     for k in range(len(imp)):
-        where = f"policy {policy_name!r}: impulses row {k}"
-        if imp.sat_id[k] not in known_ids:
-            raise PlanError(f"{where}: sat_id: unknown satellite {imp.sat_id[k]!r}")
-        if imp.t_ns[k] < now_ns:
-            raise PlanError(f"{where}: t_ns: {imp.t_ns[k]} is in the past (now {now_ns})")
+        where = _check_row(imp, k, "impulses", policy_name, known_ids, now_ns)
         dv = np.array([imp.dv_r_mps[k], imp.dv_t_mps[k], imp.dv_n_mps[k]])
         if not np.all(np.isfinite(dv)) or np.linalg.norm(dv) > max_dv_mps:
             raise PlanError(f"{where}: dv_rtn_mps: must be finite and <= {max_dv_mps:g} m/s, got {dv}")
@@ -137,11 +134,7 @@ def validate_plan(plan: Plan, known_ids: set[str], now_ns: int, policy_name: str
     imp = ImpulseTable(**{c: getattr(imp, c)[keep] for c in IMPULSE_COLUMNS})
     burns = plan.burns
     for k in range(len(burns)):
-        where = f"policy {policy_name!r}: burns row {k}"
-        if burns.sat_id[k] not in known_ids:
-            raise PlanError(f"{where}: sat_id: unknown satellite {burns.sat_id[k]!r}")
-        if burns.t_ns[k] < now_ns:
-            raise PlanError(f"{where}: t_ns: {burns.t_ns[k]} is in the past (now {now_ns})")
+        where = _check_row(burns, k, "burns", policy_name, known_ids, now_ns)
         if not burns.duration_s[k] > 0 or not burns.thrust_n[k] > 0:
             raise PlanError(f"{where}: duration_s and thrust_n must be > 0 (s, N)")
         if burns.attitude[k] not in ("rtn", "inertial"):

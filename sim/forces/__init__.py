@@ -1,1 +1,2 @@
-"""Force models: gravity (point mass + zonals), atmospheric drag, atmosphere models, solar activity."""
+"""Floor 2, force models: gravity (point mass and zonals), the atmospheres (:mod:`.atmosphere`) and solar
+activity, solar radiation pressure and the Sun and Moon (:mod:`.third_body`)."""

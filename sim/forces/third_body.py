@@ -22,7 +22,7 @@ Frames and time
 keepsim's inertial frame is TEME of the run's epoch (true equator, mean equinox; see
 :mod:`sim.jobs.export.job`), held fixed over the run like the J2 axis (the pole's precession, 0.006 deg a year,
 is neglected). ICRF and FK5 J2000 coincide with EME2000 to 0.02 arcsec; they are rotated into TEME by the
-constant matrix :func:`sim.io.imports.eme2000_to_teme_matrix` at the epoch. The series' time is TDB; keepsim
+constant matrix :func:`sim.kernels.rotations.eme2000_to_teme_matrix` at the epoch. The series' time is TDB; keepsim
 uses TT (TDB - TT < 1.7 ms), from UTC by the leap-second table of :func:`sim.core.time.tt_minus_utc_s`.
 
 Perturbation
@@ -43,7 +43,7 @@ import functools
 import numpy as np
 
 from sim.core.time import j2000_tt_s
-from sim.io.imports import eme2000_to_teme_matrix
+from sim.kernels.rotations import eme2000_to_teme_matrix
 
 __all__ = ["BODIES", "MU_M3PS2", "AU_M", "VSOP_THRESHOLD", "ELP_THRESHOLD", "ROTATION_PARS", "acceleration_mps2",
            "acceleration_expr", "position_expr", "position_eme2000_m", "position_m", "inertial_rotation",

@@ -12,8 +12,8 @@ the import's ``epoch_utc`` (default: the scenario epoch):
   Lagrange interpolation of each component (``INTERPOLATION = LAGRANGE``), on ``INTERPOLATION_DEGREE + 1``
   nodes (default 8) centred on the epoch; an epoch on a node returns that node. Where two segments meet
   (a manoeuvre), the later segment is used. ``REF_FRAME`` TEME is taken as is; TOD, EME2000, J2000,
-  GCRF and ICRF are rotated to TEME with :func:`eme2000_to_teme_matrix` (GCRF and ICRF are treated as
-  EME2000: the 23 mas frame bias, < 1 m at LEO, is ignored); other frames are refused.
+  GCRF and ICRF are rotated to TEME with :func:`sim.kernels.rotations.eme2000_to_teme_matrix` (GCRF and ICRF
+  are treated as EME2000: the 23 mas frame bias, < 1 m at LEO, is ignored); other frames are refused.
 
 When ``epoch_utc`` differs from the scenario epoch, the state taken at ``epoch_utc`` *is used as the state
 at the scenario epoch* (a relabelling in time, to start a study from a file's geometry at a chosen date);
@@ -25,7 +25,6 @@ Every problem raises :class:`ImportFileError` naming the field of the ``[[import
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.core.errors import KeepsimError
-from sim.core.time import julian_date_utc
 from sim.io.ccsds import CcsdsFormatError, parse_ccsds_time, parse_oem, xml_message_type
-from sim.io.text import TextFileError, read_utf8
+from sim.io.text import ReadMessages, read_text
 from sim.io.tle import (
     SGP4_ERRORS,
     TLEFormatError,
@@ -44,16 +42,15 @@ from sim.io.tle import (
     parse_omm_xml,
     parse_tle,
     propagate_catalogue,
-    teme_to_tod_matrix,
 )
+from sim.kernels.rotations import eme2000_to_teme_matrix, teme_to_tod_matrix
 
-__all__ = ["ImportFileError", "ImportedState", "detect_format", "eme2000_to_teme_matrix", "frame_to_teme_matrix",
+__all__ = ["ImportFileError", "ImportedState", "detect_format", "frame_to_teme_matrix",
            "hermite_interpolate", "lagrange_interpolate", "oem_state_at", "read_import"]
 
 FORMATS = ("tle", "omm", "oem")
 #: Interpolation degree used when an OEM segment does not give one (8 nodes).
 DEFAULT_OEM_DEGREE = 7
-_ARCSEC = math.pi / (180.0 * 3600.0)
 _EME = ("EME2000", "J2000", "GCRF", "ICRF")
 
 
@@ -81,50 +78,6 @@ class ImportedState:
 
 
 # -------------------------------------------------------------------------------------- frames
-
-def _r1(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
-
-
-def _r2(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-
-
-def _r3(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def eme2000_to_teme_matrix(epoch) -> np.ndarray:
-    """Rotation ``r_teme = M @ r_eme2000`` at ``epoch`` (datetime64, UTC), (3, 3).
-
-    Passive rotations ``R1, R2, R3`` (Vallado, *Fundamentals of Astrodynamics*, 4th ed., sec. 3.7):
-    precession IAU-76 ``P = R3(-z) R2(theta) R3(-zeta)`` (Lieske 1977; Vallado eq. 3-88, 3-89), nutation
-    IAU-80 truncated to its four largest terms ``N = R1(-eps) R3(-dpsi) R1(eps_bar)`` (eq. 3-86), then TEME
-    from true of date by the equation of the equinoxes (:func:`sim.io.tle.teme_to_tod_matrix`, transposed):
-    ``M = (TEME<-TOD) N P``. Time argument: Julian centuries of UTC from J2000 (TT - UTC ~ 69 s moves the
-    axes by < 1e-4 arcsec). The truncated nutation leaves ~0.05 arcsec (~2 m at LEO radius).
-    """
-
-    t = (julian_date_utc(np.datetime64(epoch, "ns")) - 2451545.0) / 36525.0
-    zeta = (2306.2181 * t + 0.30188 * t**2 + 0.017998 * t**3) * _ARCSEC
-    theta = (2004.3109 * t - 0.42665 * t**2 - 0.041833 * t**3) * _ARCSEC
-    z = (2306.2181 * t + 1.09468 * t**2 + 0.018203 * t**3) * _ARCSEC
-    prec = _r3(-z) @ _r2(theta) @ _r3(-zeta)
-    deg = math.pi / 180.0
-    om = (125.04452 - 1934.136261 * t) * deg
-    f = (93.27191 + 483202.017538 * t) * deg
-    d = (297.85036 + 445267.111480 * t) * deg
-    dpsi = (-17.1996 * math.sin(om) - 1.3187 * math.sin(2 * f - 2 * d + 2 * om) - 0.2274 * math.sin(2 * f + 2 * om)
-            + 0.2062 * math.sin(2 * om)) * _ARCSEC
-    deps = (9.2025 * math.cos(om) + 0.5736 * math.cos(2 * f - 2 * d + 2 * om) + 0.0977 * math.cos(2 * f + 2 * om)
-            - 0.0895 * math.cos(2 * om)) * _ARCSEC
-    eps_bar = (23.439291 - 0.0130042 * t) * deg
-    nut = _r1(-(eps_bar + deps)) @ _r3(-dpsi) @ _r1(eps_bar)
-    return np.asarray(teme_to_tod_matrix(np.datetime64(epoch, "ns"))).T @ nut @ prec
-
 
 def frame_to_teme_matrix(ref_frame: str, epoch) -> np.ndarray:
     """``r_teme = M @ r_frame`` for an OEM ``REF_FRAME`` (TEME, TOD, EME2000/J2000/GCRF/ICRF); ValueError else."""
@@ -276,13 +229,8 @@ def _pick(labels: list[tuple[str, str]], objects, name: str) -> list[int]:
     return picked
 
 
-def _read_text(path: Path) -> str:
-    try:
-        return read_utf8(path)
-    except TextFileError as exc:
-        if exc.line is None:
-            raise ImportFileError("file", f"{path.name}: {exc.reason}") from None
-        raise ImportFileError("file", f"{path.name}: not a text file (byte {exc.byte} is not UTF-8)") from None
+_READ_MESSAGES = ReadMessages(read="{source}: {reason}",
+                              encoding="{source}: not a text file (byte {byte} is not UTF-8)")
 
 
 def _catalogue_states(text: str, fmt: str, name: str, epoch: np.datetime64, objects=None) -> list[ImportedState]:
@@ -368,7 +316,7 @@ def read_import(path, fmt: str | None, epoch, objects=None) -> list[ImportedStat
     """
 
     p = Path(path)
-    text = _read_text(p)
+    text = read_text(p, p.name, _READ_MESSAGES, lambda message: ImportFileError("file", message))
     ep = np.datetime64(epoch, "ns")
     kind = fmt or detect_format(text)
     if kind not in FORMATS:

@@ -42,7 +42,8 @@ from sim.core.constants import DEFAULT_CR, EarthModel
 from sim.core.errors import KeepsimError
 from sim.core.time import parse_epoch_utc
 from sim.forces.third_body import check_bodies
-from sim.io.text import TextFileError, read_utf8
+from sim.io.schema.types import REQUIRED, Field, Section
+from sim.io.text import ReadMessages, read_document
 from sim.propagation.numerical import default_tolerance
 
 #: A state below this altitude is rejected as input (it cannot be a satellite), m; and above this one
@@ -50,10 +51,40 @@ from sim.propagation.numerical import default_tolerance
 MIN_INPUT_ALTITUDE_M = 100e3
 MAX_INPUT_ALTITUDE_M = 1e9
 
-_FORCE_KEYS = {"mu_m3ps2", "re_m", "j2", "earth_rotation_radps", "earth_shape", "drag", "flattening",
-               "j3", "j4", "j5", "j6", "tol", "third_body", "srp"}
-_TOP_KEYS = {"epoch_utc", "duration_s", "output_step_s", "force_model", "satellites"}
-_SAT_KEYS = {"id", "r_eci_m", "v_eci_mps", "mass_kg", "drag_area_m2", "cd", "cr", "srp_area_m2"}
+F = Field
+#: The keys of the document, of its ``force_model`` object and of each satellite (units from the key names; the
+#: bounds, in SI, are those the readers below check; ``tol`` defaults to :func:`default_tolerance` of the
+#: duration, ``srp_area_m2`` to ``drag_area_m2``, and the drag keys are required only with drag).
+TOP = Section("", "The propagation request.", (
+    F("epoch_utc", "epoch", "Epoch of the states and time origin of the output.", REQUIRED),
+    F("duration_s", "float", "Span of the output.", REQUIRED, gt=0.0),
+    F("output_step_s", "float", "Step of the output times.", REQUIRED, gt=0.0),
+))
+FORCE_MODEL = Section("force_model", "The Earth model and the forces.", (
+    F("mu_m3ps2", "float", "Earth's gravitational parameter.", REQUIRED, gt=0.0),
+    F("re_m", "float", "Earth's equatorial radius.", REQUIRED, ge=1e6, le=1e8),
+    F("j2", "float", "J2 zonal coefficient.", REQUIRED, ge=0.0, le=0.01),
+    *(F(f"j{n}", "float", f"J{n} zonal coefficient.") for n in (3, 4, 5, 6)),
+    F("earth_rotation_radps", "float", "Earth's rotation rate.", REQUIRED, ge=0.0, le=1e-3),
+    F("flattening", "float", "Ellipsoid flattening.", EarthModel().flattening, ge=0.0, le=0.05),
+    F("earth_shape", "str", "Altitude above a sphere or the ellipsoid.", "sphere", choices=("sphere", "ellipsoid")),
+    F("tol", "float", "Integrator tolerance.", None, ge=1e-16, le=1e-6),
+    F("third_body", "strs", "Third bodies whose point-mass gravity acts.", (), choices=("sun", "moon")),
+    F("srp", "bool", "Solar radiation pressure on.", False),
+))
+SATELLITE = Section("satellites", "One satellite.", (
+    F("id", "str", "Satellite id, unique in the document.", REQUIRED),
+    F("r_eci_m", "floats", "Position in the inertial frame.", REQUIRED, length=3),
+    F("v_eci_mps", "floats", "Velocity in the inertial frame.", REQUIRED, length=3),
+    F("mass_kg", "float", "Mass.", 1.0, gt=0.0),
+    F("drag_area_m2", "float", "Cross-section area facing the flow.", 0.0, ge=0.0),
+    F("cd", "float", "Drag coefficient.", 0.0, ge=0.0),
+    F("cr", "float", "Radiation-pressure coefficient.", DEFAULT_CR, gt=0.0),
+    F("srp_area_m2", "float", "Cross-section area facing the Sun.", None, ge=0.0),
+), array=True)
+_TOP_KEYS = {f.key for f in TOP.fields} | {"force_model", "satellites"}
+_FORCE_KEYS = {f.key for f in FORCE_MODEL.fields} | {"drag"}
+_SAT_KEYS = {f.key for f in SATELLITE.fields}
 #: Keys users are likely to write with another unit, and the unit keepsim expects.
 _UNIT_HINTS = {"duration": "duration_s", "output_step": "output_step_s", "r_eci": "r_eci_m",
                "v_eci": "v_eci_mps", "mass": "mass_kg", "drag_area": "drag_area_m2", "mu": "mu_m3ps2",
@@ -62,6 +93,11 @@ _UNIT_HINTS = {"duration": "duration_s", "output_step": "output_step_s", "r_eci"
 
 class InputError(KeepsimError, ValueError):
     """Bad input file: the message is one line naming the file and the field."""
+
+
+_READ_MESSAGES = ReadMessages(read="{path}: cannot read input file: {reason}",
+                              encoding="{source}:{line}: invalid JSON: not UTF-8 text (byte {byte})",
+                              syntax="{source}:{line}: invalid JSON: {reason}")
 
 
 @dataclass(frozen=True)
@@ -99,12 +135,17 @@ def _unknown(where: str, keys, allowed, src: str) -> None:
             raise InputError(f"{src}: {where}{k}: unknown field{extra}")
 
 
-def _number(obj: dict, key: str, where: str, src: str, unit: str, *, required=True, default=None,
-            lo=None, lo_open=False, hi=None) -> float:
+def _number(obj: dict, sec: Section, key: str, where: str, src: str, *, required: bool | None = None,
+            default=None) -> float:
+    """The number ``obj[key]`` checked against its field ``f`` of ``sec``; absent: an error if ``required``
+    (default: ``f`` has no default), else ``default`` (default: ``f``'s)."""
+    f = sec.field_for(key)
+    unit = f.unit.label or "dimensionless"
+    lo, lo_open, hi = (f.gt, True, f.le) if f.gt is not None else (f.ge, False, f.le)
     if key not in obj or obj[key] is None:
-        if required:
+        if f.default is REQUIRED if required is None else required:
             raise InputError(f"{src}: {where}{key}: missing required field ({unit})")
-        return default
+        return f.default if default is None else default
     val = obj[key]
     if isinstance(val, bool) or not isinstance(val, int | float):
         raise InputError(f"{src}: {where}{key}: expected a number ({unit}), got {val!r}")
@@ -122,7 +163,8 @@ def _number(obj: dict, key: str, where: str, src: str, unit: str, *, required=Tr
     return val
 
 
-def _vector3(obj: dict, key: str, where: str, src: str, unit: str) -> np.ndarray:
+def _vector3(obj: dict, sec: Section, key: str, where: str, src: str) -> np.ndarray:
+    unit = sec.field_for(key).unit.label
     if key not in obj:
         raise InputError(f"{src}: {where}{key}: missing required field (3 numbers, {unit})")
     val = obj[key]
@@ -153,8 +195,8 @@ def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
     if str(epoch)[:4] != data["epoch_utc"].strip()[:4]:  # datetime64[ns] wraps silently outside its span
         raise InputError(f"{src}: epoch_utc: must be within 1678-2261 (the span of int64 nanoseconds), "
                          f"got {data['epoch_utc']!r}")
-    duration = _number(data, "duration_s", "", src, "s", lo=0.0, lo_open=True)
-    step = _number(data, "output_step_s", "", src, "s", lo=0.0, lo_open=True)
+    duration = _number(data, TOP, "duration_s", "", src)
+    step = _number(data, TOP, "output_step_s", "", src)
     if duration / step > 5e7:
         raise InputError(f"{src}: output_step_s: {step:g} s gives more than 5e7 output times over {duration:g} s")
     fm = data.get("force_model")
@@ -167,21 +209,15 @@ def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
         raise InputError(f"{src}: force_model.earth_shape: must be 'sphere' or 'ellipsoid', got {shape!r}")
     zonals = {}
     for n in (3, 4, 5, 6):
-        val = _number(fm, f"j{n}", w, src, "dimensionless", required=False)
+        val = _number(fm, FORCE_MODEL, f"j{n}", w, src)
         if val is not None:
             zonals[n] = val
-    defaults = EarthModel()
     earth = EarthModel(
-        mu_m3ps2=_number(fm, "mu_m3ps2", w, src, "m^3/s^2", lo=0.0, lo_open=True),
-        re_m=_number(fm, "re_m", w, src, "m", lo=1e6, hi=1e8),
-        j2=_number(fm, "j2", w, src, "dimensionless", lo=0.0, hi=0.01),
-        zonals=zonals,
-        rotation_radps=_number(fm, "earth_rotation_radps", w, src, "rad/s", lo=0.0, hi=1e-3),
-        flattening=_number(fm, "flattening", w, src, "dimensionless", required=False,
-                           default=defaults.flattening, lo=0.0, hi=0.05),
-        earth_shape=shape)
-    tol = _number(fm, "tol", w, src, "dimensionless", required=False, default=default_tolerance(duration),
-                  lo=1e-16, hi=1e-6)
+        mu_m3ps2=_number(fm, FORCE_MODEL, "mu_m3ps2", w, src), re_m=_number(fm, FORCE_MODEL, "re_m", w, src),
+        j2=_number(fm, FORCE_MODEL, "j2", w, src), zonals=zonals,
+        rotation_radps=_number(fm, FORCE_MODEL, "earth_rotation_radps", w, src),
+        flattening=_number(fm, FORCE_MODEL, "flattening", w, src), earth_shape=shape)
+    tol = _number(fm, FORCE_MODEL, "tol", w, src, default=default_tolerance(duration))
     third_body = fm.get("third_body", [])
     if third_body is None:
         third_body = []
@@ -272,8 +308,8 @@ def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str
         sid = str(sid)
         if sid in ids:
             raise InputError(f"{src}: {where}id: duplicate satellite id {sid!r}")
-        r = _vector3(sat, "r_eci_m", where, src, "m")
-        v = _vector3(sat, "v_eci_mps", where, src, "m/s")
+        r = _vector3(sat, SATELLITE, "r_eci_m", where, src)
+        v = _vector3(sat, SATELLITE, "v_eci_mps", where, src)
         alt = np.linalg.norm(r) - earth.re_m
         if alt < MIN_INPUT_ALTITUDE_M:
             raise InputError(f"{src}: {where}r_eci_m: altitude {alt / 1e3:.1f} km is below "
@@ -286,14 +322,14 @@ def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str
             raise InputError(f"{src}: {where}v_eci_mps: speed {speed:.6g} m/s is not bound (escape); "
                              "velocities are in m/s")
         need = need_drag
-        mass = _number(sat, "mass_kg", where, src, "kg", required=need or srp, default=1.0, lo=0.0, lo_open=True)
-        area = _number(sat, "drag_area_m2", where, src, "m^2", required=need, default=0.0, lo=0.0)
-        cd = _number(sat, "cd", where, src, "dimensionless", required=need, default=0.0, lo=0.0)
-        cr = _number(sat, "cr", where, src, "dimensionless", required=False, default=DEFAULT_CR, lo=0.0, lo_open=True)
+        mass = _number(sat, SATELLITE, "mass_kg", where, src, required=need or srp)
+        area = _number(sat, SATELLITE, "drag_area_m2", where, src, required=need)
+        cd = _number(sat, SATELLITE, "cd", where, src, required=need)
+        cr = _number(sat, SATELLITE, "cr", where, src)
         if srp and sat.get("srp_area_m2") is None and sat.get("drag_area_m2") is None:
             raise InputError(f"{src}: {where}srp_area_m2: missing required field with \"srp\": true "
                              "(m^2; defaults to drag_area_m2 when that is given)")
-        srp_area = _number(sat, "srp_area_m2", where, src, "m^2", required=False, default=area, lo=0.0)
+        srp_area = _number(sat, SATELLITE, "srp_area_m2", where, src, default=area)
         ids.append(sid)
         states.append(np.concatenate([r, v]))
         masses.append(mass)
@@ -306,17 +342,7 @@ def load_propagate_input(path: str | Path) -> PropagateJob:
     """Read and validate a ``keepsim propagate`` JSON file."""
 
     p = Path(path)
-    try:
-        text = read_utf8(p)
-    except TextFileError as exc:
-        if exc.line is None:
-            raise InputError(f"{p}: cannot read input file: {exc.reason}") from None
-        raise InputError(f"{p.name}:{exc.line}: invalid JSON: not UTF-8 text (byte {exc.byte})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{p.name}:{exc.lineno}: invalid JSON: {exc.msg}") from None
-    return parse_propagate_input(data, p.name)
+    return parse_propagate_input(read_document(p, json.loads, p.name, _READ_MESSAGES, InputError), p.name)
 
 
 def _float_column(values: np.ndarray):

@@ -22,8 +22,8 @@ move by precession-nutation (~50 arcsec/yr, < 0.2 arcsec per day), far below the
 (~1 km); (ii) it is rotated from GCRF/J2000 by the precession since 2000 (~0.35 deg in 2026), so
 ephemerides in GCRF must be rotated before they are mixed with TLE-derived states;
 (iii) the x-axis differs from the true equinox of date by the equation of the equinoxes (< 1.2 s of
-time, <= 0.6 km at LEO radius). :func:`teme_to_tod_matrix` gives that last rotation (TEME -> true of
-date) for users who need true-of-date coordinates.
+time, <= 0.6 km at LEO radius). :func:`sim.kernels.rotations.teme_to_tod_matrix` gives that last rotation
+(TEME -> true of date) for users who need true-of-date coordinates.
 
 Units: positions m, velocities m/s (sgp4 gives km and km/s).
 """
@@ -40,7 +40,7 @@ from sgp4 import omm as _omm
 from sgp4.api import WGS72, Satrec, SatrecArray
 
 from sim.core.errors import KeepsimError
-from sim.core.time import julian_date_utc, parse_epoch_utc
+from sim.core.time import as_epoch
 from sim.io.ccsds import parse_ccsds_time
 
 __all__ = [
@@ -49,13 +49,11 @@ __all__ = [
     "SGP4_ERRORS",
     "TLEFormatError",
     "catalogue_subset",
-    "equation_of_equinoxes_rad",
     "parse_omm_kvn",
     "parse_omm_xml",
     "parse_tle",
     "propagate_catalogue",
     "read_catalogue",
-    "teme_to_tod_matrix",
     "tle_checksum",
 ]
 
@@ -138,22 +136,24 @@ _FLOAT = re.compile(r"^\s*[+-]?(\d+\.?\d*|\.\d+)\s*$")
 _IMPLIED_EXP = re.compile(r"^\s*[+-]?\d{0,5}\s*[+-]\d$")  # e.g. " 28098-4", "-11606-4", " 00000+0"
 _SATNUM = re.compile(r"^(\d{5}|[A-HJ-NP-Z]\d{4}| {0,4}\d{1,5})$")
 
-# (line number, field name, 1-based first column, last column, kind)
-_FIELDS = (
-    (1, "satellite number", 3, 7, "satnum"),
-    (1, "epoch year", 19, 20, "int"),
-    (1, "epoch day", 21, 32, "float"),
-    (1, "first derivative of mean motion", 34, 43, "float"),
-    (1, "second derivative of mean motion", 45, 52, "exp"),
-    (1, "BSTAR drag term", 54, 61, "exp"),
-    (2, "satellite number", 3, 7, "satnum"),
-    (2, "inclination", 9, 16, "float"),
-    (2, "right ascension of the ascending node", 18, 25, "float"),
-    (2, "eccentricity", 27, 33, "digits"),
-    (2, "argument of perigee", 35, 42, "float"),
-    (2, "mean anomaly", 44, 51, "float"),
-    (2, "mean motion", 53, 63, "float"),
-)
+#: The checked fields of TLE line 1 and line 2: (field name, 1-based first column, last column, kind).
+_FIELDS = {
+    1: (("satellite number", 3, 7, "satnum"), ("epoch year", 19, 20, "int"), ("epoch day", 21, 32, "float"),
+        ("first derivative of mean motion", 34, 43, "float"), ("second derivative of mean motion", 45, 52, "exp"),
+        ("BSTAR drag term", 54, 61, "exp")),
+    2: (("satellite number", 3, 7, "satnum"), ("inclination", 9, 16, "float"),
+        ("right ascension of the ascending node", 18, 25, "float"), ("eccentricity", 27, 33, "digits"),
+        ("argument of perigee", 35, 42, "float"), ("mean anomaly", 44, 51, "float"),
+        ("mean motion", 53, 63, "float")),
+}
+#: Whether a field's text is well formed, by kind.
+_KIND_OK = {
+    "satnum": lambda s: bool(_SATNUM.match(s)),
+    "int": lambda s: s.strip().isdigit(),
+    "float": lambda s: bool(_FLOAT.match(s)),
+    "exp": lambda s: bool(_IMPLIED_EXP.match(s)),
+    "digits": lambda s: s.strip().isdigit(),
+}
 
 
 def _check_tle_line(line: str, which: int, source: str, lineno: int, check_checksum: bool) -> None:
@@ -167,18 +167,9 @@ def _check_tle_line(line: str, which: int, source: str, lineno: int, check_check
                              f"expected 69 columns (68 without checksum), got {len(text)}")
     if len(text) > 69:
         raise TLEFormatError(source, lineno, f"{tag} length", f"expected 69 columns, got {len(text)}")
-    for ln, name, c0, c1, kind in _FIELDS:
-        if ln != which:
-            continue
+    for name, c0, c1, kind in _FIELDS[which]:
         raw = text[c0 - 1:c1]
-        ok = {
-            "satnum": lambda s: bool(_SATNUM.match(s)),
-            "int": lambda s: s.strip().isdigit(),
-            "float": lambda s: bool(_FLOAT.match(s)),
-            "exp": lambda s: bool(_IMPLIED_EXP.match(s)),
-            "digits": lambda s: s.strip().isdigit(),
-        }[kind](raw)
-        if not ok:
+        if not _KIND_OK[kind](raw):
             raise TLEFormatError(source, lineno, f"{tag} {name} (columns {c0}-{c1})", f"cannot parse {raw!r}")
     if check_checksum:
         if len(text) < 69 or not text[68].isdigit():
@@ -376,13 +367,9 @@ def read_catalogue(path: str | Path, check_checksum: bool = True) -> Catalogue:
 
 # -------------------------------------------------------------------------------------- propagation
 
-def _epoch(epoch) -> np.datetime64:
-    return parse_epoch_utc(epoch) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
-
-
 def _jd_fr(epoch, t_s) -> tuple[np.ndarray, np.ndarray]:
     """Split ``epoch + t_s`` into the whole Julian day at the preceding midnight and a day fraction."""
-    ep = _epoch(epoch)
+    ep = as_epoch(epoch)
     day = ep.astype("datetime64[D]")
     jd0 = 2440587.5 + float((day - np.datetime64("1970-01-01", "D")) / np.timedelta64(1, "D"))
     fr0 = float((ep - day.astype("datetime64[ns]")) / np.timedelta64(1, "ns")) / _DAY_NS
@@ -417,39 +404,4 @@ def propagate_catalogue(catalogue: Catalogue, epoch, t_s, chunk: int = 2000) -> 
         err[s:s + chunk] = e
     bad = err != 0
     out[bad] = np.nan
-    return CatalogueStates(out, err, np.atleast_1d(np.asarray(t_s, dtype=float)), _epoch(epoch))
-
-
-# -------------------------------------------------------------------------------------------- frames
-
-def equation_of_equinoxes_rad(epoch, t_s=0.0) -> np.ndarray:
-    """Equation of the equinoxes ``dpsi cos(eps)`` (IAU-1980 nutation, 4 largest terms), rad.
-
-    ``dpsi = -17.1996" sin(Om) - 1.3187" sin(2F - 2D + 2Om) - 0.2274" sin(2F + 2Om) + 0.2062" sin(2 Om)``
-    with the lunar node ``Om``, argument of latitude ``F`` and elongation ``D`` (Vallado, 4th ed.,
-    sec. 3.7, IAU-1980 theory truncated; residual ~0.05 arcsec, i.e. ~2 m at LEO radius).
-    The small ``0.00264" sin Om`` correction of IAU 1994 is omitted (< 0.1 m).
-    """
-    t = (julian_date_utc(_epoch(epoch)) - 2451545.0 + np.asarray(t_s, dtype=float) / 86400.0) / 36525.0
-    deg = np.pi / 180.0
-    om = (125.04452 - 1934.136261 * t) * deg
-    f = (93.27191 + 483202.017538 * t) * deg
-    d = (297.85036 + 445267.111480 * t) * deg
-    arcsec = deg / 3600.0
-    dpsi = (-17.1996 * np.sin(om) - 1.3187 * np.sin(2 * f - 2 * d + 2 * om)
-            - 0.2274 * np.sin(2 * f + 2 * om) + 0.2062 * np.sin(2 * om)) * arcsec
-    eps = (23.439291 - 0.0130042 * t) * deg
-    return dpsi * np.cos(eps)
-
-
-def teme_to_tod_matrix(epoch, t_s=0.0) -> np.ndarray:
-    """Rotation ``r_tod = M @ r_teme`` from TEME to true-equator true-equinox of date, (3, 3) or (n, 3, 3).
-
-    Both frames share the true pole; their x-axes differ by the equation of the equinoxes
-    ``Eq = GAST - GMST``. From ``r_pef = R3(GMST) r_teme = R3(GAST) r_tod`` (passive rotations):
-    ``r_tod = R3(-Eq) r_teme``, i.e. an active rotation by ``+Eq`` about z.
-    """
-    eq = equation_of_equinoxes_rad(epoch, t_s)
-    c, s = np.cos(eq), np.sin(eq)
-    z, o = np.zeros_like(eq), np.ones_like(eq)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    return CatalogueStates(out, err, np.atleast_1d(np.asarray(t_s, dtype=float)), as_epoch(epoch))

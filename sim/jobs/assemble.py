@@ -13,15 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from constellations.sso import frozen_eccentricity, raan_for_ltan_rad, sun_synchronous_inclination_secular_rad
+from constellations.sso import frozen_eccentricity, sun_synchronous_inclination_secular_rad
 from constellations.walker import walker
 from sim.core.constants import EarthModel
 from sim.core.errors import ScenarioError
-from sim.engine import NS, EngineConfig, Fault, Fleet
-from sim.forces.atmosphere import make_atmosphere
+from sim.core.time import NS_PER_S as NS
+from sim.engine import EngineConfig, Fault, Fleet
+from sim.forces.atmosphere import atmosphere_from_settings
 from sim.io.schema.checks import MIN_ALTITUDE_M
 from sim.kernels.elements import (
-    cartesian_to_nonsingular,
     keplerian_to_nonsingular,
     mean_from_true,
     nonsingular_to_cartesian,
@@ -31,9 +31,9 @@ from sim.kernels.mean_elements import (
     MAX_ECCENTRICITY,
     cartesian_to_mean,
     mean_to_cartesian,
-    mean_to_osculating,
     true_to_mean_latitude_elements,
 )
+from sim.kernels.sun import raan_for_ltan_rad
 from sim.propagation.fleet import ForceModel
 
 
@@ -57,13 +57,7 @@ def earth_model(scenario) -> EarthModel:
 def force_model(scenario) -> ForceModel:
     fm = scenario.force_model
     earth = earth_model(scenario)
-    atm = None
-    if fm.drag:
-        import os
-
-        base_dir = os.path.dirname(os.path.abspath(scenario.source_path)) if scenario.source_path else None
-        atm = make_atmosphere(fm.atmosphere_spec(), scenario.epoch, os.path.basename(scenario.source_path or ""),
-                              path="force_model", base_dir=base_dir)
+    atm = atmosphere_from_settings(fm, scenario.epoch) if fm.drag else None
     return ForceModel(earth, atm, third_body=tuple(fm.third_body or ()), srp=bool(fm.srp), epoch=scenario.epoch)
 
 
@@ -272,11 +266,3 @@ def build_setup(scenario, duration_s: float | None = None, seed: int | None = No
     return RunSetup(fleet=fleet, force=force_model(scenario), engine=engine, spacecraft_thrust_n=thrust,
                     initial_mass_kg=mass.copy())
 
-
-def nominal_osculating(setup: RunSetup) -> np.ndarray:
-    """Nominal slots as osculating nonsingular elements (for diagnostics)."""
-    return mean_to_osculating(setup.fleet.nominal_mean, setup.force.earth)
-
-
-def osc_elements(state: np.ndarray, earth: EarthModel) -> np.ndarray:
-    return cartesian_to_nonsingular(state, earth.mu_m3ps2)

@@ -146,7 +146,7 @@ def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
 
 def _band_cycle_rate(summary: dict) -> float:
     """The satellite-weighted long-run rate over whole band cycles of a policy with a band
-    (``relative_common_mode`` in summary.json, :func:`policies.keeping.relative.band_cycles`); NaN without a complete
+    (``relative_common_mode`` in summary.json, :func:`policies.keeping.band_cycles`); NaN without a complete
     cycle or a band."""
     shells = [v for v in (summary.get("relative_common_mode") or {}).values()
               if v.get("dv_per_sat_per_year_over_band_cycles_mps") is not None]
@@ -228,11 +228,23 @@ def _legend_outside(ax) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False, fontsize=9)
 
 
+def _time_axes(ax, title: str, ylabel: str) -> None:
+    """Title, labels, day ticks, grid and legend of a plot against time since the epoch."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.set_title(title)
+    ax.set_xlabel("time since epoch (days)")
+    ax.set_ylabel(ylabel)
+    ax.xaxis.set_major_locator(MaxNLocator(10))
+    ax.grid(alpha=0.3)
+    _legend_outside(ax)
+
+
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=PLOT_DPI)
     import matplotlib.pyplot as plt
 
+    fig.tight_layout()
+    fig.savefig(path, dpi=PLOT_DPI)
     plt.close(fig)
     return path
 
@@ -250,8 +262,6 @@ def plot_comparison(out: Path, runs: dict[str, Path]) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
 
     samples = {policy: read_table(d, "samples") for policy, d in runs.items()}
     paths = []
@@ -259,12 +269,7 @@ def plot_comparison(out: Path, runs: dict[str, Path]) -> list[Path]:
     for policy, s in samples.items():
         g = s.groupby("t_ns")["dv_cum_mps"].mean()
         ax.plot(g.index / 86400e9, g.to_numpy(), label=policy, lw=1.6)
-    ax.set_title("Fleet-mean cumulative delta-v, as flown")
-    ax.set_xlabel("time since epoch (days)")
-    ax.set_ylabel("cumulative delta-v per satellite (m/s)")
-    ax.xaxis.set_major_locator(MaxNLocator(10))
-    ax.grid(alpha=0.3)
-    _legend_outside(ax)
+    _time_axes(ax, "Fleet-mean cumulative delta-v, as flown", "cumulative delta-v per satellite (m/s)")
     paths.append(_save(fig, out / "cumulative_dv.png"))
 
     tracked = {p: s for p, s in samples.items() if "dev_along_track_dev_m" in s}
@@ -279,12 +284,8 @@ def plot_comparison(out: Path, runs: dict[str, Path]) -> list[Path]:
             ax.plot(t, hi, color=colour, lw=0.9)
             ax.plot(t, lo, color=colour, lw=0.9)
         ax.axhline(0.0, color="0.3", lw=0.8)
-        ax.set_title("Along-track deviation of the active satellites: the range over the fleet")
-        ax.set_xlabel("time since epoch (days)")
-        ax.set_ylabel("along-track deviation (km)")
-        ax.xaxis.set_major_locator(MaxNLocator(10))
-        ax.grid(alpha=0.3)
-        _legend_outside(ax)
+        _time_axes(ax, "Along-track deviation of the active satellites: the range over the fleet",
+                   "along-track deviation (km)")
         paths.append(_save(fig, out / "deviation_envelopes.png"))
 
     docs = {policy: json.loads((d / "summary.json").read_text()) for policy, d in runs.items()}

@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +40,8 @@ from policies.plane_rotation import PlanError, PlannerOptions, RevisitProblem, i
 from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS, G0_MPS2, EarthModel
 from sim.core.errors import KeepsimError, ScenarioError
 from sim.core.time import parse_epoch_utc
-from sim.io.text import TextFileError, read_utf8
+from sim.io.schema.types import REQUIRED, Field, Section
+from sim.io.text import ReadMessages, parse_text, read_text
 from sim.io.tomlpos import TomlLocator
 from sim.jobs.progress import Progress
 from sim.kernels.elements import cartesian_to_keplerian, nonsingular_to_cartesian, wrap_pi
@@ -53,53 +54,61 @@ MIN_ALTITUDE_KM = 100.0
 SEARCH_STEP_S = 2.0
 SEARCH_HALF_WIDTH_S = 900.0
 
-# (section, key) -> (kind, unit label, lower, upper, default); None default = required
-_FIELDS = {
-    ("satellite", "epoch_utc"): ("epoch", "", None, None, None),
-    ("satellite", "a_km"): ("float", "km", None, 1e5, None),
-    ("satellite", "e"): ("float", "", 0.0, 0.05, None),
-    ("satellite", "i_deg"): ("float", "deg", 0.0, 180.0, None),
-    ("satellite", "raan_deg"): ("float", "deg", -360.0, 360.0, None),
-    ("satellite", "u_deg"): ("float", "deg", -360.0, 360.0, None),
-    ("satellite", "argp_deg"): ("float", "deg", -360.0, 360.0, 0.0),
-    ("satellite", "mass_kg"): ("float", "kg", 1e-9, None, None),
-    ("satellite", "thrust_n"): ("float", "N", 1e-9, None, None),
-    ("satellite", "isp_s"): ("float", "s", 1e-9, None, None),
-    ("target", "lat_deg"): ("float", "deg", -90.0, 90.0, None),
-    ("target", "lon_deg"): ("float", "deg", -360.0, 360.0, None),
-    ("target", "revolutions"): ("int", "", 1, 50, None),
-    ("target", "pass"): ("str", "", None, None, "auto"),
-    ("model", "mu_m3ps2"): ("float", "m^3/s^2", 1e-9, None, EARTH_MU_M3PS2),
-    ("model", "re_m"): ("float", "m", 1e-9, None, EARTH_RE_M),
-    ("model", "j2"): ("float", "", 0.0, 0.01, EARTH_J2),
-    ("model", "earth_rotation_radps"): ("float", "rad/s", 0.0, 1e-3, EARTH_ROTATION_RADPS),
-    ("planner", "lead_angle_deg"): ("float", "deg", 1.0, 359.0, 90.0),
-    ("planner", "iterations"): ("int", "", 1, 20, 1),
-}
-_REQUIRED_SECTIONS = ("satellite", "target")
-_PASSES = ("auto", "ascending", "descending")
+F = Field
+#: The case file: its sections and keys (units from the key names, bounds inclusive, in the key's unit).
+SECTIONS: tuple[Section, ...] = (
+    Section("satellite", "The satellite at the epoch and its thruster.", (
+        F("epoch_utc", "epoch", "Epoch of the state (ISO-8601 UTC); Earth-fixed and inertial frames coincide then.",
+          REQUIRED),
+        F("a_km", "float", "Semi-major axis.", REQUIRED, le=1e5),
+        F("e", "float", "Eccentricity (near-circular orbits).", REQUIRED, ge=0.0, le=0.05),
+        F("i_deg", "float", "Inclination.", REQUIRED, ge=0.0, le=180.0),
+        F("raan_deg", "float", "Right ascension of the ascending node.", REQUIRED, ge=-360.0, le=360.0),
+        F("u_deg", "float", "Argument of latitude.", REQUIRED, ge=-360.0, le=360.0),
+        F("argp_deg", "float", "Argument of perigee.", 0.0, ge=-360.0, le=360.0),
+        F("mass_kg", "float", "Wet mass.", REQUIRED, ge=1e-9),
+        F("thrust_n", "float", "Thrust.", REQUIRED, ge=1e-9),
+        F("isp_s", "float", "Specific impulse.", REQUIRED, ge=1e-9),
+    ), required=True),
+    Section("target", "The ground point and the pass that flies over it.", (
+        F("lat_deg", "float", "Geocentric latitude.", REQUIRED, ge=-90.0, le=90.0),
+        F("lon_deg", "float", "East longitude.", REQUIRED, ge=-360.0, le=360.0),
+        F("revolutions", "int", "Fly over the point about this many turns after the epoch.", REQUIRED, ge=1, le=50),
+        F("pass", "str", "Crossing of the target latitude.", "auto", choices=("auto", "ascending", "descending")),
+    ), required=True),
+    Section("model", "The Earth model.", (
+        F("mu_m3ps2", "float", "Gravitational parameter.", EARTH_MU_M3PS2, ge=1e-9),
+        F("re_m", "float", "Equatorial radius.", EARTH_RE_M, ge=1e-9),
+        F("j2", "float", "J2 coefficient.", EARTH_J2, ge=0.0, le=0.01),
+        F("earth_rotation_radps", "float", "Rotation rate.", EARTH_ROTATION_RADPS, ge=0.0, le=1e-3),
+    )),
+    Section("planner", "Options of the planner.", (
+        F("lead_angle_deg", "float", "First switch-on before the encounter.", 90.0, ge=1.0, le=359.0),
+        F("iterations", "int", "Iterations of the centring.", 1, ge=1, le=20),
+    )),
+)
+_READ_MESSAGES = ReadMessages(read="{source}:1: cannot read the case file: {reason}",
+                              encoding="{source}:{line}: TOML syntax: not UTF-8 text (byte {byte})",
+                              syntax="{source}:{line}: TOML syntax: {error}")
 
 
-@dataclass(frozen=True)
-class RevisitCase:
-    """A validated case in SI: ``state_eci`` (6,) at the epoch, spacecraft, target, Earth, planner options."""
+@dataclass(frozen=True, kw_only=True)
+class RevisitCase(RevisitProblem):
+    """A validated case in SI: the planner's :class:`RevisitProblem` at the epoch (``t0_s = 0``, Earth-fixed and
+    inertial frames coinciding), with where it came from and the planner options it asks for."""
 
     source: str
     epoch_utc: str
-    state_eci: np.ndarray
-    mass_kg: float
-    thrust_n: float
-    isp_s: float
-    target_lat_rad: float
-    target_lon_rad: float
-    revolutions: int
-    pass_kind: str
-    earth: EarthModel
     lead_angle_rad: float
     iterations: int
 
+    @property
+    def earth(self) -> EarthModel:
+        return EarthModel(mu_m3ps2=self.mu_m3ps2, re_m=self.re_m, j2=self.j2, rotation_radps=self.earth_rotation_radps)
 
-def _bound_text(lo, hi, unit: str) -> str:
+
+def _bound_text(f: Field) -> str:
+    lo, hi, unit = f.ge, f.le, f.unit.label
     u = f" ({unit})" if unit else ""
     if lo is not None and hi is not None:
         return f"must be in [{lo}, {hi}]{u}"
@@ -114,76 +123,62 @@ def _finite(x) -> bool:
         return False
 
 
+def _value(f: Field, raw) -> tuple[object, str | None]:
+    """``(value, None)`` for a good raw value of ``f`` (in its declared unit), ``(None, message)`` otherwise."""
+    if f.kind == "epoch":
+        try:
+            if str(parse_epoch_utc(raw))[:4] != raw.strip()[:4]:  # datetime64[ns] wraps silently
+                raise ValueError(f"must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
+        except ValueError as exc:
+            return None, str(exc).split(": ", 1)[-1]
+        return raw, None
+    if f.kind == "str":
+        return raw, None if raw in f.choices else f"must be one of {', '.join(f.choices)}, got {raw!r}"
+    ok_type = isinstance(raw, int) if f.kind == "int" else isinstance(raw, int | float)
+    if isinstance(raw, bool) or not ok_type or not _finite(raw):
+        unit = f" ({f.unit.label})" if f.unit.label else ""
+        return None, f"must be a finite {'integer' if f.kind == 'int' else 'number'}{unit}, got {raw!r}"
+    if (f.ge is not None and raw < f.ge) or (f.le is not None and raw > f.le):
+        return None, f"{_bound_text(f)}, got {raw}"
+    return raw, None
+
+
 def load_case(path: str | Path) -> RevisitCase:
     """Read and validate a revisit case file (see the module docstring); raises :class:`ScenarioError`."""
     path = Path(path)
     name = path.name
-
-    try:
-        text = read_utf8(path)
-    except TextFileError as exc:
-        if exc.line is None:
-            raise ScenarioError(f"{name}:1: cannot read the case file: {exc.reason}") from None
-        raise ScenarioError(f"{name}:{exc.line}: TOML syntax: not UTF-8 text (byte {exc.byte})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{name}:{getattr(exc, 'lineno', 1) or 1}: TOML syntax: {exc}") from None
+    text = read_text(path, name, _READ_MESSAGES, ScenarioError)
+    data = parse_text(text, tomllib.loads, name, _READ_MESSAGES, ScenarioError)
     loc = TomlLocator(text)
     errors: list[tuple[int, str]] = []
 
     def bad(keys: tuple, msg: str) -> None:
         errors.append((loc.line(keys), f"{name}:{loc.line(keys)}: {'.'.join(map(str, keys))}: {msg}"))
 
-    sections = {s for s, _ in _FIELDS}
+    names = [sec.name for sec in SECTIONS]
     for sec in data:
-        if sec not in sections:
-            bad((sec,), f"unknown section (expected one of {', '.join(sorted(sections))})")
+        if sec not in names:
+            bad((sec,), f"unknown section (expected one of {', '.join(sorted(names))})")
         elif not isinstance(data[sec], dict):
             bad((sec,), "must be a table")
-    for sec in _REQUIRED_SECTIONS:
-        if not isinstance(data.get(sec), dict):
-            bad((sec,), "missing section")
-    values: dict[tuple[str, str], object] = {}
-    for sec in sections:
-        table = data.get(sec) if isinstance(data.get(sec), dict) else {}
+    for sec in SECTIONS:
+        if sec.required and not isinstance(data.get(sec.name), dict):
+            bad((sec.name,), "missing section")
+    v: dict[str, object] = {}
+    for sec in SECTIONS:
+        table = data.get(sec.name) if isinstance(data.get(sec.name), dict) else {}
         for key in table:
-            if (sec, key) not in _FIELDS:
-                known = ", ".join(k for s, k in _FIELDS if s == sec)
-                bad((sec, key), f"unknown key (expected one of {known})")
-        for (s, key), (kind, unit, lo, hi, default) in _FIELDS.items():
-            if s != sec:
+            if sec.field_for(key) is None:
+                bad((sec.name, key), f"unknown key (expected one of {', '.join(f.key for f in sec.fields)})")
+        for f in sec.fields:
+            if f.key not in table:
+                if f.default is REQUIRED:
+                    bad((sec.name, f.key), f"missing (required{', ' + f.unit.label if f.unit.label else ''})")
+                v[f"{sec.name}.{f.key}"] = f.default
                 continue
-            if key not in table:
-                if default is None and sec in _REQUIRED_SECTIONS:
-                    bad((sec, key), f"missing (required{', ' + unit if unit else ''})")
-                values[(sec, key)] = default
-                continue
-            raw = table[key]
-            values[(sec, key)] = None
-            if kind == "epoch":
-                try:
-                    if str(parse_epoch_utc(raw))[:4] != raw.strip()[:4]:  # datetime64[ns] wraps silently
-                        raise ValueError(f"must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
-                    values[(sec, key)] = raw
-                except ValueError as exc:
-                    bad((sec, key), str(exc).split(": ", 1)[-1])
-                continue
-            if kind == "str":
-                if raw not in _PASSES:
-                    bad((sec, key), f"must be one of {', '.join(_PASSES)}, got {raw!r}")
-                values[(sec, key)] = raw
-                continue
-            ok_type = (isinstance(raw, int) if kind == "int" else isinstance(raw, int | float))
-            if isinstance(raw, bool) or not ok_type or not _finite(raw):
-                bad((sec, key), f"must be a finite {'integer' if kind == 'int' else 'number'}"
-                    f"{' (' + unit + ')' if unit else ''}, got {raw!r}")
-                continue
-            if (lo is not None and raw < lo) or (hi is not None and raw > hi):
-                bad((sec, key), f"{_bound_text(lo, hi, unit)}, got {raw}")
-                continue
-            values[(sec, key)] = raw
-    v = {f"{s}.{k}": x for (s, k), x in values.items()}
+            v[f"{sec.name}.{f.key}"], problem = _value(f, table[f.key])
+            if problem is not None:
+                bad((sec.name, f.key), problem)
     re_m = v["model.re_m"] if v["model.re_m"] is not None else EARTH_RE_M
     a_km = v["satellite.a_km"]
     if isinstance(a_km, float | int) and a_km * 1e3 - re_m < MIN_ALTITUDE_KM * 1e3:
@@ -194,17 +189,17 @@ def load_case(path: str | Path) -> RevisitCase:
             bad(("target", "lat_deg"), f"the orbit (i = {inc} deg) never reaches |latitude| {abs(lat)} (deg)")
     if errors:
         raise ScenarioError([m for _, m in sorted(errors, key=lambda x: x[0])])
-    earth = EarthModel(mu_m3ps2=float(v["model.mu_m3ps2"]), re_m=float(re_m), j2=float(v["model.j2"]),
-                       rotation_radps=float(v["model.earth_rotation_radps"]))
+    mu = float(v["model.mu_m3ps2"])
     e, argp = float(v["satellite.e"]), math.radians(v["satellite.argp_deg"])
     ns = np.array([a_km * 1e3, e * math.cos(argp), e * math.sin(argp), math.radians(inc),
                    math.radians(v["satellite.raan_deg"]), math.radians(v["satellite.u_deg"])])
-    return RevisitCase(source=name, epoch_utc=str(v["satellite.epoch_utc"]),
-                       state_eci=nonsingular_to_cartesian(ns, earth.mu_m3ps2),
-                       mass_kg=float(v["satellite.mass_kg"]),
-                       thrust_n=float(v["satellite.thrust_n"]), isp_s=float(v["satellite.isp_s"]),
+    sat = {k: float(v["satellite." + k]) for k in ("mass_kg", "thrust_n", "isp_s")}
+    return RevisitCase(state_eci=nonsingular_to_cartesian(ns, mu), t0_s=0.0, **sat,
                        target_lat_rad=math.radians(lat), target_lon_rad=math.radians(v["target.lon_deg"]),
-                       revolutions=int(v["target.revolutions"]), pass_kind=str(v["target.pass"]), earth=earth,
+                       revolutions=int(v["target.revolutions"]), mu_m3ps2=mu, re_m=float(re_m),
+                       j2=float(v["model.j2"]), earth_rotation_radps=float(v["model.earth_rotation_radps"]),
+                       theta0_rad=0.0, pass_kind=str(v["target.pass"]), source=name,
+                       epoch_utc=str(v["satellite.epoch_utc"]),
                        lead_angle_rad=math.radians(v["planner.lead_angle_deg"]),
                        iterations=int(v["planner.iterations"]))
 
@@ -270,13 +265,10 @@ def fly_plan(case: RevisitCase, t_on_s: float, t_off_s: float, sign: int, t_enco
             "miss_km": miss_rad * case.earth.re_m / 1e3, "t_closest_s": t_close}
 
 
-def make_problem(case: RevisitCase):
-    """The planner's :class:`policies.plane_rotation.planner.RevisitProblem` of a case (planned at epoch)."""
+def make_problem(case: RevisitCase) -> RevisitProblem:
+    """The planner's :class:`RevisitProblem` of a case (the case without its source and planner options)."""
 
-    e = case.earth
-    return RevisitProblem(case.state_eci, 0.0, case.mass_kg, case.thrust_n, case.isp_s, case.target_lat_rad,
-                          case.target_lon_rad, case.revolutions, e.mu_m3ps2, e.re_m, e.j2, e.rotation_radps,
-                          theta0_rad=0.0, pass_kind=case.pass_kind)
+    return RevisitProblem(**{f.name: getattr(case, f.name) for f in fields(RevisitProblem)})
 
 
 def plan_case(case: RevisitCase, field: str, approximation: int, time_model: str = "auto"):

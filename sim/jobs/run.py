@@ -25,6 +25,7 @@ new run); it honours ``--rrd``, ``--spawn`` and ``--allow-plugin``. Resuming a f
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -36,8 +37,14 @@ import numpy as np
 
 import sim.jobs.finalize as finish
 from policies.avoidance import make_collision_hooks
-from policies.base import PolicyContext, is_plugin, make_policy, policy_class, validate_policy_table
-from sim.core.constants import JULIAN_YEAR_S
+from policies.base import (
+    PolicyContext,
+    is_plugin,
+    make_policy,
+    policy_class,
+    policy_from_config,
+    validate_policy_table,
+)
 from sim.core.errors import ConfigError, KeepsimError, ScenarioError
 from sim.engine import (
     CHECKPOINT_NAME,
@@ -54,6 +61,7 @@ from sim.io.text import nesting_message
 from sim.jobs.assemble import build_setup
 from sim.jobs.outpaths import check_output_dir, check_output_file
 from sim.jobs.progress import Progress
+from sim.jobs.report import print_summary
 from sim.jobs.rundir import (
     COMMIT_NAME,
     MARKER_NAME,
@@ -98,11 +106,14 @@ def make_simulation(scenario, recorders=(), plan_screen=None, allow_plugin: bool
     ctx = PolicyContext(earth=earth, epoch=scenario.epoch, check_interval_s=scenario.policy.check_interval_s,
                         seed=scenario.seed, ids=fleet.ids, group=fleet.group.copy(), slot=fleet.slot.copy(),
                         nominal_mean=fleet.nominal_mean.copy(), atmosphere=setup.force.atmosphere,
-                        extras={"scenario": scenario, "initial_state_eci": fleet.state_eci.copy(),
-                                "initial_mass_kg": fleet.mass_kg.copy()})
-    kind = scenario.policy.kind
-    table = scenario.policy.tables.get(kind, {})
-    policy = make_policy(kind, table, ctx, allow_plugin=allow_plugin)
+                        third_body=tuple(scenario.force_model.third_body or ()), formation=scenario.formation,
+                        faults=setup.engine.faults, policy_configs=dict(scenario.policy.configs),
+                        extras={"initial_state_eci": fleet.state_eci.copy(), "initial_mass_kg": fleet.mass_kg.copy()})
+    kind, config = scenario.policy.kind, scenario.policy.config
+    if isinstance(config, dict):  # a scenario loaded without the policy hook keeps its table raw: validate it now
+        policy = make_policy(kind, config, ctx, allow_plugin=allow_plugin)
+    else:  # validated at load (load_run_scenario): used as it is
+        policy = policy_from_config(kind, config, ctx, allow_plugin=allow_plugin)
     tasks = []
     if plan_screen is None and scenario.screening.enabled:
         plan_screen, tasks = make_collision_hooks(scenario, setup, ctx)
@@ -210,7 +221,7 @@ def _validate_active_policy(scenario, allow_plugin: bool) -> None:
     kind = scenario.policy.kind
     try:
         cls = policy_class(kind, allow_plugin=allow_plugin)
-        if hasattr(cls, "make_config"):
+        if is_plugin(kind) and hasattr(cls, "make_config"):  # a registered policy's table was validated at load
             cls.make_config(scenario.policy.tables.get(kind, {}))
     except ConfigError as exc:
         field = f"policy.{kind}.{exc.field}" if exc.field and exc.field != "kind" else "policy.kind"
@@ -310,7 +321,7 @@ def _simulate(scenario, opts, out, rrd, spawn, viewer, spawn_bind, progress, sto
 
     def _on_term(signum, frame):  # flush and leave a resumable directory
         interrupted["flag"] = interrupted["term"] = True
-        sim.stop_requested = True
+        sim.request_stop()
 
     old = signal.signal(signal.SIGTERM, _on_term) if _main_thread() else None
 
@@ -325,7 +336,7 @@ def _simulate(scenario, opts, out, rrd, spawn, viewer, spawn_bind, progress, sto
         faults("checkpoint")
         if stop_after_samples is not None and s.n_samples >= stop_after_samples and not done:
             interrupted["flag"] = True
-            s.stop_requested = True
+            s.request_stop()
 
     try:
         bar = _Progress(setup.engine.duration_ns, os.isatty(2) if progress is None else progress)
@@ -403,5 +414,35 @@ def replay(out_dir: str | Path, rrd_path: str | Path) -> Path:
     return path
 
 
-def years_of(summary: dict) -> float:
-    return summary["duration_days"] * 86400.0 / JULIAN_YEAR_S
+def run_main(args: argparse.Namespace) -> int:
+    """``keepsim run SCENARIO.toml --out DIR`` (or ``--resume DIR``)."""
+
+    if args.resume is None and args.scenario is None:
+        raise KeepsimError("give a SCENARIO.toml (with --out DIR) or --resume DIR")
+    if args.resume is not None and args.out is not None:
+        raise KeepsimError("--resume: give the run directory once (--resume DIR), without --out")
+    if args.resume is not None and args.overwrite:
+        raise KeepsimError("--resume: --overwrite cannot apply (it starts a run again); drop one of them")
+    out = args.resume if args.resume is not None else args.out
+    if out is None:
+        raise KeepsimError("--out DIR is required")
+    try:
+        summary = run(args.scenario, out, years=args.years, policy=args.policy, seed=args.seed, rrd=args.rrd,
+                      spawn=args.spawn, resume=args.resume is not None, overwrite=args.overwrite,
+                      allow_plugin=args.allow_plugin, spawn_bind=args.spawn_bind)
+    except RunInterrupted as exc:
+        print(f"keepsim run: {exc}", file=sys.stderr)
+        return 143
+    if summary.get("already_finished"):
+        print(f"keepsim run: {out}: this run has already finished; nothing changed", file=sys.stderr)
+    print_summary(summary)
+    return 0
+
+
+def replay_main(args: argparse.Namespace) -> int:
+    """``keepsim replay DIR --rrd FILE``."""
+
+    check_output_file(args.rrd, "--rrd")
+    path = replay(args.dir, args.rrd)
+    print(f"wrote {path}")
+    return 0

@@ -23,18 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.kernels.shapes import as_rows, like_input
+
 TWO_PI = 2.0 * np.pi
-
-
-def _as2d(state: np.ndarray) -> tuple[np.ndarray, bool]:
-    arr = np.asarray(state, dtype=float)
-    if arr.shape[-1] != 6 or arr.ndim not in (1, 2):
-        raise ValueError(f"state: expected shape (6,) or (n, 6), got {arr.shape}")
-    return np.atleast_2d(arr), arr.ndim == 1
-
-
-def _ret(out: np.ndarray, single: bool) -> np.ndarray:
-    return out[0] if single else out
 
 
 def wrap_2pi(angle_rad: np.ndarray) -> np.ndarray:
@@ -136,7 +127,7 @@ def nonsingular_to_cartesian(elements: np.ndarray, mu_m3ps2: float) -> np.ndarra
     elements : (6,) or (n, 6) array, metres and radians.
     mu_m3ps2 : gravitational parameter, m^3/s^2.
     """
-    el, single = _as2d(elements)
+    el, single = as_rows(elements, "elements")
     a, ex, ey, i, raan, u = el.T
     e2 = ex * ex + ey * ey
     if np.any(e2 >= 1.0) or np.any(a <= 0):
@@ -150,7 +141,7 @@ def nonsingular_to_cartesian(elements: np.ndarray, mu_m3ps2: float) -> np.ndarra
     out = np.empty_like(el)
     out[:, :3] = r[:, None] * rhat
     out[:, 3:] = (sq * esinnu)[:, None] * rhat + (sq * (1.0 + ecosnu))[:, None] * that
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def cartesian_to_nonsingular(state: np.ndarray, mu_m3ps2: float) -> np.ndarray:
@@ -159,7 +150,7 @@ def cartesian_to_nonsingular(state: np.ndarray, mu_m3ps2: float) -> np.ndarray:
     ``raan`` and ``u`` are wrapped to [0, 2 pi). For i = 0 the node is undefined: raan = 0 and u is
     measured from +X.
     """
-    s, single = _as2d(state)
+    s, single = as_rows(state, "state")
     r = s[:, :3]
     v = s[:, 3:]
     rn = np.linalg.norm(r, axis=1)
@@ -185,29 +176,29 @@ def cartesian_to_nonsingular(state: np.ndarray, mu_m3ps2: float) -> np.ndarray:
     ey = np.einsum("ij,ij->i", evec, m)
     u = np.arctan2(np.einsum("ij,ij->i", r, m), np.einsum("ij,ij->i", r, node))
     out = np.stack([a, ex, ey, i, wrap_2pi(raan), wrap_2pi(u)], axis=1)
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def keplerian_to_nonsingular(kep: np.ndarray) -> np.ndarray:
     """``(a, e, i, raan, argp, M)`` -> ``(a, ex, ey, i, raan, u)``."""
-    k, single = _as2d(kep)
+    k, single = as_rows(kep, "kep")
     a, e, i, raan, argp, m = k.T
     if np.any((e < 0) | (e >= 1)):
         raise ValueError("e: Keplerian elements need 0 <= e < 1")
     nu = true_from_mean(m, e)
     out = np.stack([a, e * np.cos(argp), e * np.sin(argp), i, raan, wrap_2pi(argp + nu)], axis=1)
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def nonsingular_to_keplerian(ns: np.ndarray) -> np.ndarray:
     """``(a, ex, ey, i, raan, u)`` -> ``(a, e, i, raan, argp, M)``; argp = 0 when e = 0."""
-    n, single = _as2d(ns)
+    n, single = as_rows(ns, "ns")
     a, ex, ey, i, raan, u = n.T
     e = np.hypot(ex, ey)
     argp = wrap_2pi(np.arctan2(ey, ex))
     m = wrap_2pi(mean_from_true(u - argp, e))
     out = np.stack([a, e, i, raan, argp, m], axis=1)
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def keplerian_to_cartesian(kep: np.ndarray, mu_m3ps2: float) -> np.ndarray:

@@ -23,6 +23,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sim.kernels.shapes import as_rows, like_input
+
 #: ``(SI key of the records, key as written in files)`` of each bias, in the column order of :func:`satellite_biases`.
 BIAS_KEYS = (("injection_bias_a_m", "injection_bias_a_m"), ("injection_bias_e", "injection_bias_e"),
              ("injection_bias_e_angle_rad", "injection_bias_e_angle_deg"),
@@ -48,14 +50,11 @@ def bias_increments(bias: np.ndarray) -> np.ndarray:
         :mod:`sim.kernels.elements`), so an offset of magnitude ``e_b`` pointing at argument of perigee ``w`` is
         ``(dex, dey) = e_b (cos w, sin w)``; the other elements are offset as given.
     """
-    b = np.asarray(bias, dtype=float)
-    if b.ndim not in (1, 2) or b.shape[-1] != 6:
-        raise ValueError(f"bias: expected shape (6,) or (n, 6), got {b.shape}")
-    b2 = np.atleast_2d(b)
+    b2, single = as_rows(bias, "bias")
     out = b2.copy()
     out[:, 1] = b2[:, 1] * np.cos(b2[:, 2])
     out[:, 2] = b2[:, 1] * np.sin(b2[:, 2])
-    return out[0] if b.ndim == 1 else out
+    return like_input(out, single)
 
 
 def satellite_biases(craft: Sequence, where: Sequence[str], shell_of: np.ndarray, plane_of: np.ndarray,

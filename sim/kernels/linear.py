@@ -375,22 +375,6 @@ def cylindrical_to_element_differences(r0_m, mu_m3ps2: float, state, i_ref_rad, 
     ], axis=-1)
 
 
-def j2_secular_rates_radps(a_m, i_rad, mu_m3ps2: float, re_m: float, j2: float, e=0.0):
-    """J2 parts of the secular rates ``(raan_dot, u_dot)``, rad/s (first-order theory).
-
-    ``raan' = -(3/2) n J2 (Re/p)^2 cos i`` and ``u' - n = (3/4) n J2 (Re/p)^2 [(5 cos^2 i - 1) +
-    sqrt(1-e^2)(3 cos^2 i - 1)]`` with ``p = a (1 - e^2)`` (the first-order secular J2 rates, e.g.
-    Vallado, *Fundamentals of Astrodynamics and Applications*, 4th ed., ch. 9); ``u = argp + M``.
-    The Keplerian ``n`` is excluded on purpose: its difference is already in the linear model (``da``).
-    """
-    a = np.asarray(a_m, dtype=float)
-    n = np.sqrt(mu_m3ps2 / a**3)
-    eta = np.sqrt(1.0 - np.asarray(e) ** 2)
-    f = n * j2 * (re_m / (a * eta * eta)) ** 2
-    c2 = np.cos(i_rad) ** 2
-    return -1.5 * f * np.cos(i_rad), 0.75 * f * ((5.0 * c2 - 1.0) + eta * (3.0 * c2 - 1.0))
-
-
 def secular_drift_response(r0_m, mu_m3ps2: float, d_udot_radps, d_raandot_radps, i_ref_rad,
                            u_ref_rad, dt_s) -> np.ndarray:
     """Deviation states caused by secular rate differences (e.g. mean J2 drift) after ``dt_s``.
@@ -399,7 +383,8 @@ def secular_drift_response(r0_m, mu_m3ps2: float, d_udot_radps, d_raandot_radps,
     mapped with :func:`element_differences_to_cylindrical` at ``u_ref(t) = u_ref_rad + lambda0 dt``: a linear
     along-track drift ``r0 (d_udot + cos i d_raandot) dt`` and a growing out-of-plane oscillation.
     Add it to :func:`propagate_free` for a satellite whose mean J2 rates differ from its reference's
-    (from :func:`j2_secular_rates_radps` at the two mean element sets). Returns ``dt.shape + (6,)``.
+    (the differences of :func:`sim.kernels.secular.secular_rates` at the two mean element sets).
+    Returns ``dt.shape + (6,)``.
     """
     _, _, lam = _reference(r0_m, mu_m3ps2)
     dt = _times(dt_s, "dt_s")

@@ -35,7 +35,8 @@ For a circular orbit the ``a`` term reduces to ``delta_a = (3/2) J2 Re^2 / a sin
 The inverse map (osculating -> mean) is a fixed-point iteration ``m <- m + (osc - f(m))`` (contraction
 factor ~J2, so a few iterations reach 1e-12).
 
-Secular rates (:func:`secular_rates`): first-order J2 in Brouwer's form, exact in e
+Secular rates (:func:`sim.kernels.secular.secular_rates`, built on this module's coefficients :func:`zonal_g` and
+:func:`frozen_terms`): first-order J2 in Brouwer's form, exact in e
 (D. Brouwer, *Solution of the problem of artificial satellite theory without drag*, Astron. J. 64,
 1959, the secular parts of l'', g'', h''), plus
 
@@ -71,22 +72,12 @@ from sim.kernels.elements import (
     true_to_mean_latitude,
     wrap_pi,
 )
+from sim.kernels.shapes import as_rows, like_input
 
 #: Largest eccentricity the near-circular theory accepts.
 MAX_ECCENTRICITY = 0.1
 #: Half-width, in sin^2 i, of the band about the critical inclination where the zonal terms are NaN.
 CRITICAL_BAND_SIN2I = 1e-3
-
-
-def _as2d(elements: np.ndarray, name: str) -> tuple[np.ndarray, bool]:
-    arr = np.asarray(elements, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"{name}: expected shape (6,) or (n, 6), got {arr.shape}")
-    return np.atleast_2d(arr).copy(), arr.ndim == 1
-
-
-def _ret(out: np.ndarray, single: bool) -> np.ndarray:
-    return out[0] if single else out
 
 
 def _validate(el: np.ndarray, earth: EarthModel, name: str) -> None:
@@ -101,18 +92,19 @@ def _validate(el: np.ndarray, earth: EarthModel, name: str) -> None:
                          f"got max {e.max()}")
 
 
-def _zonal_g(a: np.ndarray, earth: EarthModel) -> list[np.ndarray]:
+def zonal_g(a: np.ndarray, earth: EarthModel) -> list[np.ndarray]:
     """``g_n = C_n0 (Re/a)^n = -J_n (Re/a)^n`` for n = 0..6 (entries 0, 1 unused)."""
     q = earth.re_m / a
     jn = {2: earth.j2, **earth.zonals}
     return [np.zeros_like(a) if n < 2 else -jn.get(n, 0.0) * q**n for n in range(7)]
 
 
-def _has_zonals(earth: EarthModel) -> bool:
+def has_zonals(earth: EarthModel) -> bool:
+    """Whether ``earth`` carries any of J3..J6 (the zonal terms of the theory are switched on)."""
     return any(earth.zonals.get(n, 0.0) != 0.0 for n in (3, 4, 5, 6))
 
 
-def _frozen_terms(g, s2, s):
+def frozen_terms(g, s2, s):
     """Eckstein–Hechler J3..J6 eccentricity-vector terms, in forms regular at every inclination.
 
     Returns ``rdpom`` (J2 rotation factor), ``rdpomp`` (J4/J6 addition to it), ``f1 = rdpom eps1`` and
@@ -142,9 +134,9 @@ def short_period_terms(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.nd
     (6,) or (n, 6) ``(delta_a_m, delta_ex, delta_ey, delta_i_rad, delta_raan_rad, delta_alpha_rad)``.
     No validation: see :func:`mean_to_osculating`.
     """
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular")
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular", copy=True)
     a, ex, ey, inc, _, alpha = m.T
-    g = _zonal_g(a, earth)
+    g = zonal_g(a, earth)
     g2, g3, g4, g5, g6 = g[2], g[3], g[4], g[5], g[6]
     s, c = np.sin(inc), np.cos(inc)
     s2 = s * s
@@ -189,9 +181,9 @@ def short_period_terms(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.nd
     dalpha = qq * ((7.0 - 77.0 / 8.0 * s2) * ex * s1 + (55.0 / 8.0 * s2 - 7.5) * ey * c1
                    + (1.25 * s2 - 0.5) * s2a + (77.0 / 24.0 * s2 - 7.0 / 6.0) * (ex * s3 - ey * c3))
 
-    if _has_zonals(earth):
+    if has_zonals(earth):
         # Long-period J3/J5 terms (functions of the eccentricity vector).
-        rdpom, _, _, f2 = _frozen_terms(g, s2, s)
+        rdpom, _, _, f2 = frozen_terms(g, s2, s)
         with np.errstate(divide="ignore", invalid="ignore"):
             kh = 0.375 / rdpom
             kl = kh / s
@@ -209,7 +201,7 @@ def short_period_terms(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.nd
 
     out = np.stack([a * da, dex, dey, dinc, draan, dalpha], axis=1)
     out[bad] = np.nan
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def mean_to_osculating(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.ndarray:
@@ -228,9 +220,9 @@ def mean_to_osculating(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.nd
     ------
     ValueError : a finite row has ``a <= re_m`` or ``e >= MAX_ECCENTRICITY``.
     """
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular")
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular", copy=True)
     _validate(m, earth, "mean_nonsingular")
-    return _ret(m + short_period_terms(m, earth), single)
+    return like_input(m + short_period_terms(m, earth), single)
 
 
 def osculating_to_mean(osc_nonsingular: np.ndarray, earth: EarthModel, tol: float = 1e-12,
@@ -256,7 +248,7 @@ def osculating_to_mean(osc_nonsingular: np.ndarray, earth: EarthModel, tol: floa
         raise ValueError(f"tol: must be > 0, got {tol}")
     if max_iter < 1:
         raise ValueError(f"max_iter: must be >= 1, got {max_iter}")
-    osc, single = _as2d(osc_nonsingular, "osc_nonsingular")
+    osc, single = as_rows(osc_nonsingular, "osc_nonsingular", copy=True)
     _validate(osc, earth, "osc_nonsingular")
     # Iterate on angles reduced to [-pi, pi) so the tolerance is not limited by large unwrapped angles.
     offset = np.zeros_like(osc)
@@ -280,21 +272,21 @@ def osculating_to_mean(osc_nonsingular: np.ndarray, earth: EarthModel, tol: floa
         keep = ~(done | broken)
         active, mean = active[keep], mean[keep]
     out += offset
-    return _ret(out, single)
+    return like_input(out, single)
 
 
 def true_to_mean_latitude_elements(ns_u: np.ndarray) -> np.ndarray:
     """``(a, ex, ey, i, raan, u)`` (true argument of latitude) -> ``(a, ex, ey, i, raan, alpha)``."""
-    el, single = _as2d(ns_u, "ns_u")
+    el, single = as_rows(ns_u, "ns_u", copy=True)
     el[:, 5] = true_to_mean_latitude(el[:, 5], el[:, 1], el[:, 2])
-    return _ret(el, single)
+    return like_input(el, single)
 
 
 def mean_to_true_latitude_elements(ns_alpha: np.ndarray) -> np.ndarray:
     """``(a, ex, ey, i, raan, alpha)`` (mean argument of latitude) -> ``(a, ex, ey, i, raan, u)``."""
-    el, single = _as2d(ns_alpha, "ns_alpha")
+    el, single = as_rows(ns_alpha, "ns_alpha", copy=True)
     el[:, 5] = mean_to_true_latitude(el[:, 5], el[:, 1], el[:, 2])
-    return _ret(el, single)
+    return like_input(el, single)
 
 
 def cartesian_to_mean(state_eci: np.ndarray, earth: EarthModel, tol: float = 1e-12,
@@ -309,70 +301,3 @@ def mean_to_cartesian(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.nda
     """Inertial state ``(x, y, z, vx, vy, vz)`` (m, m/s) from mean elements ``(6,)`` or ``(n, 6)``."""
     osc = mean_to_osculating(mean_nonsingular, earth)
     return nonsingular_to_cartesian(mean_to_true_latitude_elements(osc), earth.mu_m3ps2)
-
-
-def secular_rates(mean_nonsingular: np.ndarray, earth: EarthModel) -> np.ndarray:
-    """Time derivatives of the mean elements under the zonal field (no drag).
-
-    With ``n = sqrt(mu/a^3)``, ``eta = sqrt(1 - e^2)``, ``theta = cos i``, ``g = J2/2 (Re/a)^2 / eta^4``
-    (Brouwer's gamma_2'):
-
-    - ``d raan/dt = n [-3 g theta + 3/8 g^2 theta ((-5 + 12 eta + 9 eta^2)
-      + theta^2 (-35 - 36 eta - 5 eta^2))]`` (first term: ``-3/2 n J2 (Re/p)^2 cos i``);
-    - ``d argp/dt = n [3/2 g (5 theta^2 - 1) + 3/32 g^2 (-35 + 24 eta + 25 eta^2
-      + theta^2 (90 - 192 eta - 126 eta^2) + theta^4 (385 + 360 eta + 45 eta^2))]``, applied as the
-      rotation ``d ex/dt = -argp_dot ey``, ``d ey/dt = argp_dot ex``. With zonals, EH's rotation about
-      the frozen point ``(0, eps2)`` with ellipticity ``eps1``, ``d ex/dt = -w ((1 - eps1) ey - eps2)``,
-      ``d ey/dt = w (1 + eps1) ex``, is written to first order with ``f1 = rdpom eps1`` and
-      ``f2 = rdpom eps2`` (``rdpom = w / n`` at first order), which stay regular at the critical
-      inclination: ``d ex/dt = -w ey + n (f1 ey + f2)``, ``d ey/dt = w ex + n f1 ex``;
-    - ``d alpha/dt = n [1 + 3/2 g (eta (3 theta^2 - 1) + 5 theta^2 - 1)
-      + 9/4 J2^2 (Re/a)^4 (9 - 263/12 s^2 + 341/24 s^4)]``, s = sin i (J2^2: Eckstein–Hechler);
-    - ``da/dt = di/dt = 0``; J3..J6 (if in ``earth.zonals``): Eckstein–Hechler near-circular terms.
-
-    References: Brouwer (1959), secular parts of l'', g'', h''; Eckstein & Hechler (1970).
-
-    Parameters
-    ----------
-    mean_nonsingular : (6,) or (n, 6) mean elements.
-    earth : Earth constants.
-
-    Returns
-    -------
-    (6,) or (n, 6) rates ``(m/s, 1/s, 1/s, rad/s, rad/s, rad/s)``.
-    """
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular")
-    a, ex, ey, inc = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
-    n0 = np.sqrt(earth.mu_m3ps2 / a**3)
-    eta = np.sqrt(1.0 - (ex * ex + ey * ey))
-    eta2 = eta * eta
-    gam = 0.5 * earth.j2 * (earth.re_m / a) ** 2 / eta2**2
-    th = np.cos(inc)
-    th2 = th * th
-    s = np.sin(inc)
-    s2 = s * s
-    g = _zonal_g(a, earth)
-    raan_dot = -3.0 * gam * th + 0.375 * gam**2 * th * ((-5.0 + 12.0 * eta + 9.0 * eta2)
-                                                        + th2 * (-35.0 - 36.0 * eta - 5.0 * eta2))
-    argp_dot = 1.5 * gam * (5.0 * th2 - 1.0) + 3.0 / 32.0 * gam**2 * (
-        -35.0 + 24.0 * eta + 25.0 * eta2 + th2 * (90.0 - 192.0 * eta - 126.0 * eta2)
-        + th2 * th2 * (385.0 + 360.0 * eta + 45.0 * eta2))
-    alpha_dot = (1.0 + 1.5 * gam * (eta * (3.0 * th2 - 1.0) + 5.0 * th2 - 1.0)
-                 + 2.25 * g[2] ** 2 * (9.0 - 263.0 / 12.0 * s2 + 341.0 / 24.0 * s2 * s2))
-    w = n0 * argp_dot
-    dex = -w * ey
-    dey = w * ex
-    if _has_zonals(earth):
-        g4, g6 = g[4], g[6]
-        s4, s6 = s2 * s2, s2 * s2 * s2
-        _, rdpomp, f1, f2 = _frozen_terms(g, s2, s)
-        w = w + n0 * rdpomp
-        dex = -w * ey + n0 * (f1 * ey + f2)
-        dey = w * ex + n0 * f1 * ex
-        raan_dot = raan_dot + th * (0.9375 * g4 * (7.0 * s2 - 4.0)
-                                    + 3.28125 * g6 * (2.0 - 9.0 * s2 + 8.25 * s4))
-        alpha_dot = alpha_dot + (15.0 / 16.0 * g4 * (8.0 - 31.0 * s2 + 24.5 * s4)
-                                 + 105.0 / 32.0 * g6 * (-10.0 / 3.0 + 25.0 * s2 - 48.75 * s4 + 27.5 * s6))
-    zero = np.zeros_like(a)
-    out = np.stack([zero, dex, dey, zero, n0 * raan_dot, n0 * alpha_dot], axis=1)
-    return _ret(out, single)

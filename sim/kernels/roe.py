@@ -34,11 +34,11 @@ import numpy as np
 
 from sim.core.constants import DEFAULT_EARTH, EarthModel
 from sim.kernels.elements import wrap_pi
+from sim.kernels.secular import j2_secular_rates_radps
 
 __all__ = [
     "deputy_from_roe",
     "ei_angle_rad",
-    "j2_secular_rates_radps",
     "min_rn_separation_m",
     "propagate_chief_secular_j2",
     "propagate_roe_j2",
@@ -212,26 +212,6 @@ def rtn_from_mean(chief_mean: np.ndarray, deputy_mean: np.ndarray,
     return rtn_from_roe(roe_from_mean(c, deputy_mean), c[..., 0], c[..., 5], mu_m3ps2)
 
 
-def j2_secular_rates_radps(a_m, e, i_rad, earth: EarthModel = DEFAULT_EARTH):
-    """First-order J2 secular rates of the mean elements (Vallado, *Fundamentals of
-    Astrodynamics and Applications*, 4th ed., ch. 9; Brouwer 1959).
-
-    ``raan' = -3/2 n J2 (Re/p)^2 cos i``, ``argp' = 3/4 n J2 (Re/p)^2 (5 cos^2 i - 1)``,
-    ``M' = n [1 + 3/4 J2 (Re/p)^2 sqrt(1-e^2) (3 cos^2 i - 1)]`` with ``n = sqrt(mu/a^3)``, ``p = a(1-e^2)``.
-
-    Returns
-    -------
-    ``(raan_dot, argp_dot, mean_anomaly_dot)`` in rad/s, each broadcast over the inputs.
-    """
-    a = np.asarray(a_m, dtype=float)
-    e = np.asarray(e, dtype=float)
-    n = np.sqrt(earth.mu_m3ps2 / a**3)
-    eta = np.sqrt(1.0 - e * e)
-    g = earth.j2 * (earth.re_m / (a * eta * eta)) ** 2
-    c = np.cos(i_rad)
-    return -1.5 * n * g * c, 0.75 * n * g * (5 * c * c - 1), n * (1 + 0.75 * g * eta * (3 * c * c - 1))
-
-
 def propagate_chief_secular_j2(chief_mean: np.ndarray, t_s, earth: EarthModel = DEFAULT_EARTH) -> np.ndarray:
     """Mean elements under first-order J2 secular rates only (a, |e|, i constant; e vector rotates).
 
@@ -274,7 +254,7 @@ def roe_stm_j2(chief_mean: np.ndarray, dt_s, earth: EarthModel = DEFAULT_EARTH) 
         diy'     = 7/2 kappa sin 2i da + 2 kappa sin^2 i dix
         da' = dix' = 0
 
-    (derived as differences of the absolute rates of :func:`j2_secular_rates_radps`; verified in the
+    (derived as differences of the absolute rates of :func:`sim.kernels.secular.j2_secular_rates_radps`; verified in the
     tests against differenced secular propagation of both spacecraft).
 
     Parameters

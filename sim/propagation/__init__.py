@@ -1,1 +1,2 @@
-"""Propagators: whole-fleet numerical (heyoka batch Taylor) and semi-analytic mean elements."""
+"""Floor 3, propagators: whole-fleet numerical integration (heyoka batch Taylor; :mod:`.fleet`) and the
+semi-analytic mean-element path (:mod:`.mean`)."""

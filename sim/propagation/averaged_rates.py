@@ -1,9 +1,8 @@
-"""Right-hand side of the mean-element propagator: orbit-averaged drag rates and the fast J2 secular rates.
+"""Right-hand side of the mean-element propagator: orbit-averaged drag rates, plus the zonal secular rates.
 
-:func:`drag_rates` averages the Gauss variational equations over one orbit (kernel :func:`_orbit_average`,
-node count :func:`_auto_nodes`); :func:`mean_rates` adds :func:`sim.kernels.mean_elements.secular_rates`;
-:func:`_j2_secular` is the J2 part of those secular rates in fewer array passes, for the stepping in
-:mod:`sim.propagation.mean_run`. The propagator itself is :mod:`sim.propagation.mean`.
+:func:`drag_rates` averages the Gauss variational equations over one orbit (kernel :func:`orbit_average`,
+node count :func:`auto_nodes`); :func:`mean_rates` adds :func:`sim.kernels.secular.secular_rates`. The
+propagator itself is :mod:`sim.propagation.mean`.
 
 Orbit average
 -------------
@@ -56,7 +55,8 @@ import numpy as np
 from scipy.special import ive
 
 from sim.core.constants import EarthModel
-from sim.kernels.mean_elements import secular_rates
+from sim.kernels.secular import secular_rates
+from sim.kernels.shapes import as_rows, like_input
 
 #: ``n_nodes=None``: choose the node count from the fleet's excursions (see the module docstring).
 DEFAULT_NODES = None
@@ -64,13 +64,6 @@ MIN_NODES = 4
 MAX_NODES = 256
 #: Target of the automatic node count (Bessel-function estimate of the trapezoidal rule's error).
 QUADRATURE_TOL = 1e-7
-
-
-def _as2d(elements, name: str) -> tuple[np.ndarray, bool]:
-    arr = np.asarray(elements, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"{name}: expected shape (6,) or (n, 6), got {arr.shape}")
-    return np.atleast_2d(arr), arr.ndim == 1
 
 
 @functools.lru_cache(maxsize=64)
@@ -82,7 +75,7 @@ def _node_basis(n_nodes: int) -> np.ndarray:
     return basis
 
 
-def _excursions_m(a, e, inc, earth: EarthModel) -> tuple[np.ndarray, np.ndarray]:
+def excursions_m(a, e, inc, earth: EarthModel) -> tuple[np.ndarray, np.ndarray]:
     """Half-ranges of the node altitudes: eccentric (``a e``, harmonic 1) and 2u (J2 + flattening), m."""
     s2 = np.sin(inc) ** 2
     second = 0.25 * earth.j2 * earth.re_m**2 / a * s2
@@ -91,24 +84,24 @@ def _excursions_m(a, e, inc, earth: EarthModel) -> tuple[np.ndarray, np.ndarray]
     return a * e, second
 
 
-def _auto_nodes(k1: float, k2: float) -> int:
+def auto_nodes(k1: float, k2: float) -> int:
     """Smallest even N >= 6 with ``I_{N-2}(k1)/I_0(k1) + I_{N/2}(k2)/I_0(k2) <= QUADRATURE_TOL``."""
     # Rounded up to 1/64 so that slowly drifting excursions reuse the cached answer.
     up = [np.ceil(64.0 * k) / 64.0 if np.isfinite(k) and k > 0 else 0.0 for k in (k1, k2)]
     return _nodes_for(*up)
 
 
-def _nodes_from_profile(a, e, inc, earth: EarthModel, density) -> int:
+def nodes_from_profile(a, e, inc, earth: EarthModel, density) -> int:
     """Automatic node count with the log-density slope from ``density`` at the mean altitude +- the
     excursion (at least 1 km)."""
-    first, second = _excursions_m(a, e, inc, earth)
+    first, second = excursions_m(a, e, inc, earth)
     step = np.maximum(first + second, 1e3)
     with np.errstate(all="ignore"):
         mid = a - earth.re_m
         lo = np.maximum(np.asarray(density(mid - step), dtype=float), 1e-300)
         hi = np.maximum(np.asarray(density(mid + step), dtype=float), 1e-300)
         slope = np.abs(np.log(lo / hi)) / (2.0 * step)
-        return _auto_nodes(np.nanmax(first * slope, initial=0.0), np.nanmax(second * slope, initial=0.0))
+        return auto_nodes(np.nanmax(first * slope, initial=0.0), np.nanmax(second * slope, initial=0.0))
 
 
 @functools.lru_cache(maxsize=4096)
@@ -119,7 +112,7 @@ def _nodes_for(k1: float, k2: float) -> int:
     return n
 
 
-def _orbit_average(a, ex, ey, inc, b, earth: EarthModel, density, n_nodes: int) -> np.ndarray:
+def orbit_average(a, ex, ey, inc, b, earth: EarthModel, density, n_nodes: int) -> np.ndarray:
     """Orbit-averaged drag rates (kernel of :func:`drag_rates`; see the module docstring).
 
     Parameters
@@ -250,7 +243,7 @@ def drag_rates(mean_nonsingular: np.ndarray, earth: EarthModel, ballistic_m2pkg,
         dey/dt = [-p cos u R + ((p + r) sin u + r ey) T] / h - r ex sin u cot i N / h
         di/dt  = r cos u N / h,     draan/dt = r sin u N / (h sin i)
     """
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular")
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular")
     n = m.shape[0]
     b = np.broadcast_to(np.asarray(ballistic_m2pkg, dtype=float), (n,))
     a, ex, ey, inc = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
@@ -259,46 +252,18 @@ def drag_rates(mean_nonsingular: np.ndarray, earth: EarthModel, ballistic_m2pkg,
         return np.asarray(atmosphere.density_kgpm3(alt, t_s), dtype=float)
 
     if n_nodes is None:
-        n_nodes = _nodes_from_profile(a, np.hypot(ex, ey), inc, earth, density)
+        n_nodes = nodes_from_profile(a, np.hypot(ex, ey), inc, earth, density)
     elif int(n_nodes) < MIN_NODES:
         raise ValueError(f"n_nodes: must be >= {MIN_NODES}, got {n_nodes}")
-    out = _orbit_average(a, ex, ey, inc, b, earth, density, int(n_nodes))
-    return out[0] if single else out
+    out = orbit_average(a, ex, ey, inc, b, earth, density, int(n_nodes))
+    return like_input(out, single)
 
 
 def mean_rates(mean_nonsingular: np.ndarray, earth: EarthModel, ballistic_m2pkg=0.0, atmosphere=None,
                t_s: float = 0.0, n_nodes: int | None = DEFAULT_NODES) -> np.ndarray:
-    """Total mean-element rates: :func:`sim.kernels.mean_elements.secular_rates` plus :func:`drag_rates`
+    """Total mean-element rates: :func:`sim.kernels.secular.secular_rates` plus :func:`drag_rates`
     (skipped when ``atmosphere`` is None). Shapes and units as :func:`drag_rates`."""
     rates = secular_rates(mean_nonsingular, earth)
     if atmosphere is not None:
         rates = rates + drag_rates(mean_nonsingular, earth, ballistic_m2pkg, atmosphere, t_s, n_nodes)
     return rates
-
-
-def _j2_secular(a, e2, inc, earth: EarthModel):
-    """J2 part of :func:`sim.kernels.mean_elements.secular_rates` as ``(w, raan_dot, alpha_dot)``, rad/s, (n,) each.
-
-    ``w`` is the apsidal rate (``d ex/dt = -w ey``, ``d ey/dt = w ex``); the same equations (Brouwer 1959
-    first order and J2^2, Eckstein–Hechler J2^2 in alpha) with fewer array passes, checked equal in the tests.
-    """
-    inv_a = 1.0 / a
-    n0 = np.sqrt(earth.mu_m3ps2 * inv_a) * inv_a
-    eta2 = 1.0 - e2
-    eta = np.sqrt(eta2)
-    q2 = earth.re_m * inv_a
-    q2 *= q2
-    gam = (0.5 * earth.j2) * q2 / (eta2 * eta2)
-    th = np.cos(inc)
-    th2 = th * th
-    s2 = 1.0 - th2
-    ng = n0 * gam
-    raan = ng * th * (-3.0 + 0.375 * gam * ((-5.0 + eta * (12.0 + 9.0 * eta))
-                                            - th2 * (35.0 + eta * (36.0 + 5.0 * eta))))
-    w = ng * (1.5 * (5.0 * th2 - 1.0) + 3.0 / 32.0 * gam * (
-        -35.0 + eta * (24.0 + 25.0 * eta) + th2 * (90.0 - eta * (192.0 + 126.0 * eta)
-                                                   + th2 * (385.0 + eta * (360.0 + 45.0 * eta)))))
-    j2q2 = earth.j2 * q2
-    alpha = n0 * (1.0 + 1.5 * gam * (eta * (3.0 * th2 - 1.0) + 5.0 * th2 - 1.0)
-                  + 2.25 * j2q2 * j2q2 * (9.0 - s2 * (263.0 / 12.0 - 341.0 / 24.0 * s2)))
-    return w, raan, alpha

@@ -64,6 +64,7 @@ import numpy as np
 
 from sim.core.constants import EarthModel
 from sim.forces.srp import acceleration_mps2, shadow_factor
+from sim.kernels.shapes import as_rows, like_input
 
 __all__ = ["BISECTION_STEPS", "EDGE_GAUSS_ORDER", "EDGE_LEVELS", "EDGE_TOL", "GAUSS_ORDER", "SRP_CELLS",
            "srp_a_offset_m", "srp_rates"]
@@ -199,11 +200,7 @@ def srp_rates(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_area_
     >>> rates.shape, bool(abs(rates[2]) > abs(rates[1]))
     ((6,), True)
     """
-    arr = np.asarray(mean_nonsingular, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"mean_nonsingular: expected shape (6,) or (n, 6), got {arr.shape}")
-    single = arr.ndim == 1
-    m = np.atleast_2d(arr)
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular")
     n = m.shape[0]
     for name, val, least in (("n_cells", n_cells, 2), ("order", order, 1), ("edge_order", edge_order, 1)):
         if int(val) < least:
@@ -216,7 +213,7 @@ def srp_rates(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_area_
     live = np.flatnonzero(cr != 0.0)
     if live.size:
         out[live] = _average(m[live], sun[live], earth, int(n_cells), int(order), int(edge_order)) * cr[live, None]
-    return out[0] if single else out
+    return like_input(out, single)
 
 
 def _anti_sun_latitude(m, sun):
@@ -365,10 +362,7 @@ def srp_a_offset_m(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_
     -------
     () or (n,) ``a_osc - a_mean``, m.
     """
-    arr = np.asarray(mean_nonsingular, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
-        raise ValueError(f"mean_nonsingular: expected shape (6,) or (n, 6), got {arr.shape}")
-    m = np.atleast_2d(arr)
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular")
     n = m.shape[0]
     cr = np.broadcast_to(np.asarray(cr_area_over_mass_m2pkg, dtype=float), (n,))
     sun = np.broadcast_to(np.asarray(sun_position_m, dtype=float), (n, 3))
@@ -398,4 +392,4 @@ def srp_a_offset_m(mean_nonsingular: np.ndarray, sun_position_m: np.ndarray, cr_
             p_mean += np.bincount(sat, weights=pw.sum(axis=0), minlength=live.size)
             tp_mean += np.bincount(sat, weights=(t_since * pw).sum(axis=0), minlength=live.size)
         out[live] = 2.0 * ml[:, 0] ** 2 / earth.mu_m3ps2 * (tp_mean - np.pi / mean_motion * p_mean) * cr[live]
-    return out[0] if arr.ndim == 1 else out
+    return like_input(out, single)

@@ -32,7 +32,7 @@ the variation of parameters)::
     dalpha/dt = -(2 / (n a)) dR/da + eta / ((1 + eta) n a^2) e dR/de - cos i draan/dt
 
 (``dR/da = (2 R2 + 3 R3) / a``; the Kepler mean motion and the zonal terms come from
-:func:`sim.kernels.mean_elements.secular_rates`). For a circular orbit this is ``dh_hat/dt = -(3 mu_b / (2 n d^3))
+:func:`sim.kernels.secular.secular_rates`). For a circular orbit this is ``dh_hat/dt = -(3 mu_b / (2 n d^3))
 (h_hat . s_hat)(h_hat x s_hat)`` and ``dalpha/dt = -(mu_b / (n d^3)) (1 - 3 (h_hat . s_hat)^2) - cos i
 draan/dt``.
 
@@ -54,18 +54,12 @@ import numpy as np
 
 from sim.core.constants import EarthModel
 from sim.forces.third_body import MU_M3PS2
+from sim.kernels.shapes import as_rows, like_input
 
 __all__ = ["third_body_rates", "tidal_a_offset_m", "tidal_rates"]
 
 #: Below this ``|sin i|`` the node is undefined: raan and its terms in ex, ey, alpha are set to 0.
 MIN_SIN_I = 1e-12
-
-
-def _as2d(x, name: str, last: int) -> tuple[np.ndarray, bool]:
-    arr = np.asarray(x, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != last:
-        raise ValueError(f"{name}: expected shape ({last},) or (n, {last}), got {arr.shape}")
-    return np.atleast_2d(arr), arr.ndim == 1
 
 
 def _node_frame(inc, raan):
@@ -173,8 +167,8 @@ def tidal_a_offset_m(r_m: np.ndarray, mean_nonsingular: np.ndarray, body_positio
     """
     if mu_m3ps2 is None:
         mu_m3ps2 = MU_M3PS2
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular", 6)
-    r, _ = _as2d(r_m, "r_m", 3)
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular")
+    r, _ = as_rows(r_m, "r_m", 3)
     n = m.shape[0]
     r = np.broadcast_to(r, (n, 3))
     a = m[:, 0]
@@ -187,7 +181,7 @@ def tidal_a_offset_m(r_m: np.ndarray, mean_nonsingular: np.ndarray, body_positio
         exact = mu_b * (1.0 / np.linalg.norm(s - r, axis=1) - 1.0 / d - np.einsum("ij,ij->i", r, s) / d**3)
         pot += exact - _averaged_potential(a, m[:, 1], m[:, 2], s_node, d, mu_b)
     out = 2.0 * a * a / earth.mu_m3ps2 * pot
-    return out[0] if single else out
+    return like_input(out, single)
 
 
 def third_body_rates(mean_nonsingular: np.ndarray, body_positions_m: dict[str, np.ndarray], earth: EarthModel,
@@ -219,11 +213,11 @@ def third_body_rates(mean_nonsingular: np.ndarray, body_positions_m: dict[str, n
     """
     if mu_m3ps2 is None:
         mu_m3ps2 = MU_M3PS2
-    m, single = _as2d(mean_nonsingular, "mean_nonsingular", 6)
+    m, single = as_rows(mean_nonsingular, "mean_nonsingular")
     n = m.shape[0]
     out = np.zeros((n, 6))
     if n == 0:
-        return out[0] if single else out
+        return like_input(out, single)
     a, ex, ey, inc, raan = m[:, 0], m[:, 1], m[:, 2], m[:, 3], m[:, 4]
     n_hat, m_hat, h_hat = _node_frame(inc, raan)
     for name, pos in body_positions_m.items():
@@ -232,4 +226,4 @@ def third_body_rates(mean_nonsingular: np.ndarray, body_positions_m: dict[str, n
         s = np.broadcast_to(np.asarray(pos, dtype=float), (n, 3))
         s_node, d = _node_components(s, n_hat, m_hat, h_hat)
         out += tidal_rates(a, ex, ey, inc, s_node, d, float(mu_m3ps2[name]), earth.mu_m3ps2)
-    return out[0] if single else out
+    return like_input(out, single)

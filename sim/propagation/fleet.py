@@ -235,7 +235,7 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
         if force.drag:
             fit = density_fit(force.atmosphere, y[live, :6], force.earth, t_abs)
             span = _decay_limited_span_s(fit, y[live], cd_area[live] / mass[live], force.earth)
-            limit = min(limit, tc + (fit.t_valid_until_s - t_abs), tc + span)
+            limit = min(limit, tc + (fit.valid_until_s - t_abs), tc + span)
             parts.append(pack_drag_pars(fit, drag_coef[live]))
         if thrust_pars is not None:
             parts.append(thrust_pars[live])

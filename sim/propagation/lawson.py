@@ -1,7 +1,7 @@
 """One step of the integrating-factor (Lawson) RK4 of :mod:`sim.propagation.mean`, for the eccentricity vector.
 
-:class:`_Frame` is the step's frame rotating with the J2 apsidal rate about the frozen point (so the
-rotation is exact whatever the step); :class:`_Dense` is the step's cubic Hermite interpolant in that
+:class:`Frame` is the step's frame rotating with the J2 apsidal rate about the frozen point (so the
+rotation is exact whatever the step); :class:`Dense` is the step's cubic Hermite interpolant in that
 frame, rotated back, with the bisection that locates a perigee-floor crossing (see "Integration" in
 :mod:`sim.propagation.mean`).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 
-class _Frame:
+class Frame:
     """The frame of one step for the eccentricity vector: rotating at ``w`` (m,) rad/s about ``centre``
     (m, 2); ``z = R(-w tau) (E - centre)``, other elements unchanged."""
 
@@ -45,7 +45,7 @@ class _Frame:
         return g
 
 
-class _Dense:
+class Dense:
     """Cubic Hermite interpolant of one step in the rotating frame, ``z(s) = z0 + s d + s (1 - s)^2 p +
     s^2 (1 - s) q`` with ``d = z1 - z0``, ``p = h z0' - d``, ``q = d - h z1'`` (s = (t - t0) / h)."""
 

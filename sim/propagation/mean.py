@@ -3,7 +3,7 @@
 The state of each satellite is its mean near-circular element set ``(a_m, ex, ey, i_rad, raan_rad,
 alpha_rad)`` (:mod:`sim.kernels.mean_elements`; alpha = argp + M). Its rate is
 
-- the zonal secular rates of :func:`sim.kernels.mean_elements.secular_rates` (first-order J2 exact in e, the
+- the zonal secular rates of :func:`sim.kernels.secular.secular_rates` (first-order J2 exact in e, the
   J2^2 terms for raan, the eccentricity-vector rotation and alpha, and the Eckstein–Hechler J3..J6
   terms if ``earth.zonals`` is set); plus
 - the orbit-averaged drag rates of :func:`drag_rates`: the Gauss variational equations
@@ -105,16 +105,15 @@ import numpy as np
 from sim.core.constants import DAY_S, EarthModel
 from sim.forces.third_body import check_bodies, position_m
 from sim.kernels.mean_elements import MAX_ECCENTRICITY
+from sim.kernels.shapes import as_rows
 from sim.propagation.averaged_rates import (
     DEFAULT_NODES,
     MAX_NODES,
     MIN_NODES,
     QUADRATURE_TOL,
-    _as2d,
     drag_rates,
     mean_rates,
 )
-from sim.propagation.averaged_rates import _j2_secular as _j2_secular
 from sim.propagation.averaged_srp import srp_a_offset_m
 from sim.propagation.averaged_third_body import tidal_a_offset_m
 from sim.propagation.mean_run import (
@@ -125,7 +124,7 @@ from sim.propagation.mean_run import (
     STATUS_DECAYED,
     STATUS_NONFINITE,
     STATUS_OK,
-    _Run,
+    Run,
 )
 
 __all__ = [
@@ -320,7 +319,7 @@ def propagate_mean(mean_nonsingular0: np.ndarray, t_out_s: np.ndarray, earth: Ea
     -------
     :class:`MeanTrajectory` with ``elements`` of shape (n, k, 6) (a (6,) input still gives n = 1).
     """
-    m0, _ = _as2d(mean_nonsingular0, "mean_nonsingular0")
+    m0, _ = as_rows(mean_nonsingular0, "mean_nonsingular0")
     t_out = np.asarray(t_out_s, dtype=float)
     n = m0.shape[0]
     b = np.asarray(ballistic_m2pkg, dtype=float)
@@ -328,7 +327,7 @@ def propagate_mean(mean_nonsingular0: np.ndarray, t_out_s: np.ndarray, earth: Ea
         b = np.full(n, float(b))
     _validate(m0, t_out, b, earth, step_s, floor_altitude_m, t0_s, n_nodes, atmosphere)
     bodies, epoch, cr = _validate_extra(n, third_body, epoch, cr_area_over_mass_m2pkg)
-    run = _Run(m0, t_out, earth, b, atmosphere, float(floor_altitude_m), n_nodes, float(t0_s), bodies, epoch, cr)
+    run = Run(m0, t_out, earth, b, atmosphere, float(floor_altitude_m), n_nodes, float(t0_s), bodies, epoch, cr)
     if step_s is None:
         step_s = _default_step_s(run)
     span = float(t_out[-1]) - float(t0_s)

@@ -1,6 +1,6 @@
 """The stepping state of one :func:`sim.propagation.mean.propagate_mean` call.
 
-:class:`_Run` holds the fleet's mean elements, rates, status codes and outputs and advances them by
+:class:`Run` holds the fleet's mean elements, rates, status codes and outputs and advances them by
 Lawson RK4 steps (:mod:`sim.propagation.lawson`), sub-stepping satellites that decay fast and flagging
 reentry and non-finite states; :class:`_Fits` keeps each satellite's local log-density fit for the drag
 average (:mod:`sim.propagation.averaged_rates`); :class:`_Ephemeris` the Sun and Moon positions at the
@@ -12,19 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.core.constants import EarthModel
 from sim.forces.third_body import position_m
-from sim.kernels.mean_elements import secular_rates
+from sim.kernels.mean_elements import has_zonals
+from sim.kernels.secular import j2_secular_part, secular_rates
 from sim.propagation.averaged_rates import (
-    _auto_nodes,
-    _excursions_m,
-    _j2_secular,
-    _nodes_from_profile,
-    _orbit_average,
+    auto_nodes,
+    excursions_m,
+    nodes_from_profile,
+    orbit_average,
 )
 from sim.propagation.averaged_srp import srp_rates
 from sim.propagation.averaged_third_body import third_body_rates
-from sim.propagation.lawson import _Dense, _Frame
+from sim.propagation.lawson import Dense, Frame
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -43,11 +42,7 @@ def _plus(f, extra):
     return f if extra is None else f + extra
 
 
-def _has_zonals(earth: EarthModel) -> bool:
-    return any(earth.zonals.get(k, 0.0) != 0.0 for k in (3, 4, 5, 6))
-
-
-class _Run:
+class Run:
     """Mutable state of one :func:`propagate_mean` call: elements, their rates, status, outputs, fits."""
 
     def __init__(self, m0, t_out, earth, b, atmosphere, floor_m, n_nodes, t0_s, third_body=(), epoch=None,
@@ -60,7 +55,7 @@ class _Run:
         self.eph = _Ephemeris(epoch, tuple(sorted(needed))) if needed else None
         self.fixed_nodes = n_nodes
         self.nodes = n_nodes or 6
-        self.zonal = _has_zonals(earth)
+        self.zonal = has_zonals(earth)
         self.drag = atmosphere is not None and bool(np.any(b > 0))
         self.fits = _Fits(atmosphere, b) if self.drag else None
         self.y = m0.copy()
@@ -86,7 +81,7 @@ class _Run:
     def span_m(self, y):
         """Lowest and highest altitude of the drag nodes of each row, m."""
         e = np.hypot(y[:, 1], y[:, 2])
-        first, second = _excursions_m(y[:, 0], e, y[:, 3], self.earth)
+        first, second = excursions_m(y[:, 0], e, y[:, 3], self.earth)
         mid = y[:, 0] * (1.0 - self.earth.j2 * (self.earth.re_m / y[:, 0]) ** 2 * 1.5) - self.earth.re_m
         j2 = 2.25 * self.earth.j2 * self.earth.re_m**2 / y[:, 0]
         return mid - first - 2.0 * second, mid + first + 2.0 * second + j2
@@ -97,18 +92,18 @@ class _Run:
         y = self.y[idx]
         a, e, inc = y[:, 0], np.hypot(y[:, 1], y[:, 2]), y[:, 3]
         if not self.fits.usable:
-            self.nodes = _nodes_from_profile(a, e, inc, self.earth, lambda alt: self.atm.density_kgpm3(alt, t))
+            self.nodes = nodes_from_profile(a, e, inc, self.earth, lambda alt: self.atm.density_kgpm3(alt, t))
             return
         h_ref, _, c1, c2 = self.fits.coefficients(idx, y, t, self.span_m)
-        first, second = _excursions_m(a, e, inc, self.earth)
+        first, second = excursions_m(a, e, inc, self.earth)
         slope = np.abs(c1 + 2.0 * c2 * (a - self.earth.re_m - h_ref)) + 2.0 * np.abs(c2) * (first + second)
         with np.errstate(invalid="ignore"):
-            self.nodes = _auto_nodes(np.nanmax(first * slope, initial=0.0), np.nanmax(second * slope, initial=0.0))
+            self.nodes = auto_nodes(np.nanmax(first * slope, initial=0.0), np.nanmax(second * slope, initial=0.0))
 
     def rates(self, y, t, idx):
         """Rates (m, 6) of rows ``idx`` at states ``y`` (m, 6) and time ``t``, and their J2 apsidal rate (m,)."""
         a, ex, ey, inc = y[:, 0], y[:, 1], y[:, 2], y[:, 3]
-        w, raan_dot, alpha_dot = _j2_secular(a, ex * ex + ey * ey, inc, self.earth)
+        w, raan_dot, alpha_dot = j2_secular_part(a, ex * ex + ey * ey, inc, self.earth)
         if self.zonal:
             f = secular_rates(y, self.earth)
         else:
@@ -121,7 +116,7 @@ class _Run:
             f[:, 5] = alpha_dot
         if self.drag:
             density, b = self.fits.density(idx, y, t, self.span_m)
-            f[:, :5] += _orbit_average(a, ex, ey, inc, b, self.earth, density, self.nodes)[:, :5]
+            f[:, :5] += orbit_average(a, ex, ey, inc, b, self.earth, density, self.nodes)[:, :5]
         if self.bodies:
             pos = self.eph.at(t)
             f += third_body_rates(y, {k: pos[k] for k in self.bodies}, self.earth)
@@ -168,7 +163,7 @@ class _Run:
             inv_w = np.where(rot, 1.0 / np.where(rot, w, 1.0), 0.0)
             centre = np.stack([np.where(rot, y0[:, 1] - f0[:, 2] * inv_w, 0.0),
                                np.where(rot, y0[:, 2] + f0[:, 1] * inv_w, 0.0)], axis=1)
-            frame = _Frame(w, centre)
+            frame = Frame(w, centre)
             half, full = frame.turn(0.5 * h), frame.turn(h)
             z0 = frame.to_rotating(y0, None)
             g1 = frame.derivative(y0, f0, None)
@@ -182,7 +177,7 @@ class _Run:
             y1 = frame.to_inertial(z1, full)
             f1, w1 = self.rates(y1, t_end, idx)
             g5 = frame.derivative(y1, _plus(f1, extra), full)
-        dense = _Dense(frame, z0, z1, h * g1, h * g5, t, h)
+        dense = Dense(frame, z0, z1, h * g1, h * g5, t, h)
         bad = ~np.isfinite(y1.sum(axis=1) + f1.sum(axis=1))
         with np.errstate(invalid="ignore"):
             low = ~bad & (self.perigee_m(y1) < self.floor_m)
@@ -234,7 +229,7 @@ class _Fits:
                                  ("c2", fit.c2_per_m2)):
                     self.arr[key][k] = val
                 self.lo[k], self.hi[k] = fit.valid_lo_m, fit.valid_hi_m
-                self.until[k] = fit.t_valid_until_s
+                self.until[k] = fit.valid_until_s
                 done = np.isfinite(self.arr["c0"])
                 self.static = bool(np.all(np.isneginf(self.lo[done]) & np.isposinf(self.hi[done])
                                           & np.isposinf(self.until[done])))
@@ -242,7 +237,7 @@ class _Fits:
         return tuple(self.arr[k][idx] for k in ("h_ref", "c0", "c1", "c2"))
 
     def density(self, idx, y, t, span_m):
-        """The density function of rows ``idx`` for :func:`_orbit_average` (overwrites its argument) and
+        """The density function of rows ``idx`` for :func:`orbit_average` (overwrites its argument) and
         their ballistic coefficients; reused while ``idx`` is the same array and the fits are static."""
         if self.cache is not None and self.cache[0] is idx:
             return self.cache[1]

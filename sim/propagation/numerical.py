@@ -42,7 +42,6 @@ def default_tolerance(span_s: float) -> float:
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
-STATUS_FAILED = 2
 
 _CACHE: dict[tuple[str, float, int], object] = {}
 
@@ -97,7 +96,7 @@ class FleetResult:
     ----------
     y_end : (n, n_state) states at the final time.
     y_grid : (n, k, n_state) states on the output grid, or None.
-    status : (n,) int status codes (``STATUS_OK``, ``STATUS_NONFINITE``, ``STATUS_FAILED``).
+    status : (n,) int status codes (``STATUS_OK``, ``STATUS_NONFINITE``).
     dense : :class:`FleetDense` or None.
     """
 

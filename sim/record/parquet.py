@@ -9,7 +9,7 @@ and SHA-256, :meth:`ParquetRecorder.manifest`); a resumed run deletes later part
 
 Finalisation is in two steps so that a run stopped in between loses nothing: :meth:`ParquetRecorder.stage_final`
 writes the final tables under temporary names (``<table>.parquet.partial``) and leaves the parts alone; the
-caller commits (renames) them and only then calls :meth:`ParquetRecorder.remove_parts`.
+caller commits (renames) them and only then removes the parts (:func:`sim.jobs.rundir.complete_commit`).
 """
 
 from __future__ import annotations
@@ -158,15 +158,6 @@ class ParquetRecorder:
             _sync_and_hash(staged)
             out[name] = (staged, path)
         return out
-
-    def remove_parts(self) -> None:
-        """Remove the part files and ``parts/`` (after the final tables are committed)."""
-        for p in list(self.parts_dir.glob("*.parquet")) + list(self.parts_dir.glob("*.tmp")):
-            p.unlink(missing_ok=True)
-        try:
-            self.parts_dir.rmdir()
-        except OSError:
-            pass
 
 
 def _sync_and_hash(path: Path) -> str:

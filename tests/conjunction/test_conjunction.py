@@ -18,10 +18,8 @@ from sim.conjunction.screen import (
 )
 from sim.core.constants import EARTH_MU_M3PS2
 from sim.kernels.elements import keplerian_to_cartesian
+from tests.tolerances import ONE_M, ONE_MM, ONE_MS
 
-ONE_MS = 1e-3
-ONE_MM = 1e-3
-ONE_M = 1.0
 MU = EARTH_MU_M3PS2
 EPOCH = np.datetime64("2026-01-01T00:00:00", "ns")
 

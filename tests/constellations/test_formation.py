@@ -23,9 +23,8 @@ from sim.record.formation import (
     orbit_min_rn_separation_m,
     pairs_from_scenario,
 )
+from tests.tolerances import ONE_M, ONE_MM
 
-ONE_MM = 1e-3
-ONE_M = 1.0
 SCENARIO = "constellations/scenarios/tandem_x_uncontrolled.toml"
 
 

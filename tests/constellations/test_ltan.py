@@ -1,5 +1,5 @@
-"""Local time of the ascending node against the mean Sun: the Sun's mean right ascension on the project's
-time scale, the sun-synchronous inclination of the run's own secular theory (checked by numerical
+"""Local time of the ascending node against the mean Sun (the mean Sun itself: tests/kernels/test_sun.py): the
+sun-synchronous inclination of the run's own secular theory (checked by numerical
 integration and, for the Moon, against the classical doubly averaged node rate), the absolute policy's
 LTAN window and the samples' ``ltan_s`` column."""
 
@@ -14,79 +14,29 @@ import pytest
 
 from constellations.sso import (
     frozen_eccentricity,
-    is_sun_synchronous,
-    local_time_of_ascending_node_h,
-    local_time_of_ascending_node_s,
-    ltan_deviation_s,
-    raan_for_ltan_rad,
     sun_synchronous_inclination_rad,
     sun_synchronous_inclination_secular_rad,
     third_body_mean_rates,
 )
-from sim.core.constants import DEFAULT_EARTH, PRECESSION_RA_RADPS, SUN_MEAN_MOTION_RADPS, SUN_SYNCHRONOUS_RATE_RADPS
-from sim.core.time import J2000_UTC
-from sim.kernels.mean_elements import cartesian_to_mean, mean_to_cartesian, secular_rates
+from sim.core.constants import DEFAULT_EARTH, PRECESSION_RA_RADPS, SUN_SYNCHRONOUS_RATE_RADPS
+from sim.kernels.mean_elements import cartesian_to_mean, mean_to_cartesian
+from sim.kernels.secular import secular_rates
+from sim.kernels.sun import (
+    is_sun_synchronous,
+    local_time_of_ascending_node_s,
+    ltan_deviation_s,
+    raan_for_ltan_rad,
+)
+from tests.tolerances import ONE_MS, TWO_PERCENT
 
 E = DEFAULT_EARTH
 DAY_S = 86400.0
 YEAR_S = 365.25 * DAY_S
 S_PER_RAD = DAY_S / (2 * np.pi)  # seconds of local time per radian of hour angle
-ONE_MS = 1e-3
 TEN_MS = 1e-2
-TWO_S = 2.0
 ONE_S_PER_YEAR = 1.0
-TWO_PERCENT = 0.02
 EPOCH = "2026-03-01T00:00:00Z"
 SCENARIO = Path(__file__).resolve().parents[2] / "constellations" / "scenarios" / "sso_microsat.toml"
-
-
-# ---------------------------------------------------------------------------------------- the mean Sun
-
-def test_mean_sun_is_on_tt():
-    """At J2000.0 TT (11:58:55.816 UTC) the Almanac's mean longitude is its constant, 280.460 deg: a node at
-    that right ascension is at 12:00:00.000 mean solar time. (Taking the UTC epoch for TT would put it
-    64.184 s of TT, 0.18 s of local time, off.)"""
-    raan = np.deg2rad(280.460)
-    assert float(local_time_of_ascending_node_s(raan, J2000_UTC)) == pytest.approx(43200.0, abs=ONE_MS)
-    noon_utc = np.datetime64("2000-01-01T12:00:00", "ns")
-    shift_s = 64.184 * SUN_MEAN_MOTION_RADPS * S_PER_RAD
-    assert float(local_time_of_ascending_node_s(raan, noon_utc)) == pytest.approx(43200.0 - shift_s, abs=ONE_MS)
-
-
-@pytest.mark.parametrize("epoch", ["1990-06-01T00:00:00", "2026-03-01T00:00:00", "2045-12-31T18:00:00"])
-def test_mean_sun_against_meeus(epoch):
-    """Meeus, *Astronomical Algorithms*, 2nd ed., eq. 25.2: the Sun's geometric mean longitude
-    L0 = 280.46646 + 36000.76983 T + 0.0003032 T^2 (T Julian centuries of TT from J2000), an independent
-    series; the Almanac's rounded constant differs by 0.0065 deg (1.6 s of time)."""
-    ep = np.datetime64(epoch, "ns")
-    tt_minus_utc_s = 69.184 if ep > np.datetime64("2017-01-01") else 57.184
-    t_cy = (float((ep - J2000_UTC) / np.timedelta64(1, "ns")) / 1e9 + tt_minus_utc_s - 64.184) / (36525 * DAY_S)
-    l0 = np.deg2rad(np.mod(280.46646 + 36000.76983 * t_cy + 0.0003032 * t_cy**2, 360.0))
-    assert float(local_time_of_ascending_node_s(l0, ep)) == pytest.approx(43200.0, abs=TWO_S)
-
-
-def test_an_inertially_fixed_node_loses_the_suns_daily_motion():
-    """A node fixed in keepsim's inertial frame loses the mean Sun's motion in that frame each day: the
-    Almanac's 0.9856474 deg/day of date less the precession along the equator (46.1 arcsec/yr), 236.547 s
-    of hour angle; seconds and hours agree."""
-    t = np.arange(0, 30) * DAY_S
-    lt = local_time_of_ascending_node_s(1.0, EPOCH, t)
-    step = np.diff(np.unwrap(lt * 2 * np.pi / DAY_S)) * S_PER_RAD
-    np.testing.assert_allclose(step, -(np.deg2rad(0.9856474) / DAY_S - PRECESSION_RA_RADPS) * DAY_S * S_PER_RAD,
-                               atol=ONE_MS)
-    np.testing.assert_allclose(local_time_of_ascending_node_h(1.0, EPOCH, t) * 3600.0, lt, atol=1e-9)
-
-
-def test_ltan_range_and_wrap():
-    alpha = float(raan_for_ltan_rad(12.0, EPOCH))  # the mean Sun's right ascension
-    raan = alpha + np.pi + np.array([-1e-17, 0.0, 1e-12, -1e-9, 1.0, -1.0])  # around local midnight
-    lt = local_time_of_ascending_node_s(raan, EPOCH)
-    assert np.all((lt >= 0.0) & (lt < DAY_S))
-    assert float(local_time_of_ascending_node_s(alpha + np.pi / 2, EPOCH)) == pytest.approx(64800.0, abs=ONE_MS)
-    # 00:00:10 against a reference of 23:59:50 is 20 s late, not 86380 s early
-    late = raan_for_ltan_rad(10.0 / 3600.0, EPOCH)
-    assert float(ltan_deviation_s(late, DAY_S - 10.0, EPOCH)) == pytest.approx(20.0, abs=ONE_MS)
-    assert float(ltan_deviation_s(late, 30.0, EPOCH)) == pytest.approx(-20.0, abs=ONE_MS)
 
 
 # ----------------------------------------------------------------- sun-synchronous inclination, theory
@@ -245,7 +195,7 @@ def test_policy_ltan_deviation_is_against_the_mean_sun():
     (raan_dot - n_sun) t (-23 s at 600 km under J2 + J2^2), and the policy says so; its along-track
     deviation stays zero (the along-track reference is unchanged). The 53 deg satellite keeps the RAAN
     deviation from its J2-moved slot."""
-    from policies.keeping.absolute import reference_mean
+    from policies.keeping import reference_mean
 
     policy, nominal = _policy_and_nominal()
     t = 120 * DAY_S

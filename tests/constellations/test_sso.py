@@ -1,36 +1,29 @@
-"""Tests of constellations.sso: sun-synchronous inclination, repeat ground track, frozen eccentricity,
-local time of the ascending node; and the TerraSAR-X/TanDEM-X builder of constellations.formation."""
+"""Tests of constellations.sso: sun-synchronous inclination, repeat ground track, frozen eccentricity; and the
+TerraSAR-X/TanDEM-X builder of constellations.formation. (The local time of the node: tests/kernels/test_sun.py.)"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from constellations.formation import helix_deputy, tandem_formation, terrasar_x_reference_orbit
 from constellations.sso import (
     frozen_eccentricity,
-    local_time_of_ascending_node_h,
-    raan_for_ltan_rad,
     repeat_ground_track_a_m,
-    sun_right_ascension_rad,
     sun_synchronous_inclination_rad,
     sun_synchronous_repeat_ground_track,
 )
 from sim.core.constants import DEFAULT_EARTH, EARTH_J3, SUN_SYNCHRONOUS_RATE_RADPS
-from sim.core.time import gmst_rad
 from sim.forces.gravity import acceleration_eci_mps2, potential_m2ps2
 from sim.kernels.elements import cartesian_to_nonsingular, keplerian_to_cartesian, nonsingular_to_cartesian
-from sim.kernels.roe import ei_angle_rad, j2_secular_rates_radps, min_rn_separation_m, roe_from_mean
+from sim.kernels.roe import ei_angle_rad, min_rn_separation_m, roe_from_mean
+from sim.kernels.secular import j2_secular_rates_radps
+from sim.kernels.sun import local_time_of_ascending_node_h
+from tests.tolerances import ONE_KM
 
 E = DEFAULT_EARTH
-ONE_M = 1.0
-ONE_KM = 1e3
-ONE_SECOND_OF_TIME_RAD = 2 * np.pi / 86400.0
-ARCSEC = np.deg2rad(1 / 3600)
 
 
 # ------------------------------------------------------------------------------------ sun-synchronous
@@ -115,7 +108,7 @@ def _first_order_rates(mean_nonsingular, earth):
 
 
 def test_pluggable_secular_rates():
-    """A higher-order mean theory can be passed in (layout of sim.kernels.mean_elements.secular_rates): the
+    """A higher-order mean theory can be passed in (layout of sim.kernels.secular.secular_rates): the
     first-order one reproduces the default; a perturbed one is solved consistently."""
     a0, i0 = sun_synchronous_repeat_ground_track(167, 11)
     a1, i1 = sun_synchronous_repeat_ground_track(167, 11, rates=_first_order_rates)
@@ -182,60 +175,6 @@ def test_frozen_eccentricity_uses_the_models_j3():
     _, ey = frozen_eccentricity(a, i)
     _, ey2 = frozen_eccentricity(a, i, E.with_zonals(3))
     assert ey == ey2 and 1.0e-3 < ey < 1.2e-3
-
-
-# ---------------------------------------------------------------------------------------------- LTAN
-
-def test_apparent_sun_right_ascension_against_meeus_example():
-    """Meeus, *Astronomical Algorithms*, 2nd ed., example 25.a: 1992 October 13.0 TD, apparent
-    alpha = 198.38083 deg. The low-precision formula is good to 0.01 deg."""
-    alpha = sun_right_ascension_rad(np.datetime64("1992-10-13T00:00:00"), 0.0, "apparent")
-    assert abs(np.rad2deg(alpha) - 198.38083) < 0.01
-
-
-def test_mean_minus_apparent_is_equation_of_time():
-    """Meeus example 28.a: equation of time on 1992 October 13.0 is +13 min 42.6 s (= 3.4275 deg)."""
-    ep = np.datetime64("1992-10-13T00:00:00")
-    diff = np.rad2deg(sun_right_ascension_rad(ep, 0.0, "mean") - sun_right_ascension_rad(ep, 0.0, "apparent"))
-    assert abs(diff - (13 + 42.6 / 60) / 4) < 0.02
-
-
-@pytest.mark.parametrize("epoch", ["2000-01-01T12:00:00Z", "2010-06-21T05:17:00Z", "2026-03-01T23:59:00Z"])
-def test_mean_sun_consistent_with_gmst(epoch):
-    """Mean solar time at Greenwich (12 h + GMST - alpha_mean_sun) is UT: cross-check of the mean Sun
-    against sim.core.time.gmst_rad, to within 30 s of time."""
-    ep = np.datetime64(epoch.rstrip("Z"), "ns")
-    lmt_h = np.mod(12.0 + (gmst_rad(ep) - sun_right_ascension_rad(ep)) * 12 / np.pi, 24.0)
-    ut_h = (ep - ep.astype("datetime64[D]")) / np.timedelta64(1, "h")
-    diff_s = (np.mod(lmt_h - ut_h + 12, 24) - 12) * 3600
-    assert abs(diff_s) < 30.0
-
-
-@settings(max_examples=50, deadline=None)
-@given(st.floats(0, 24), st.integers(0, 20000), st.sampled_from(["mean", "apparent"]))
-def test_ltan_round_trip(ltan, day, sun):
-    ep = np.datetime64("2000-01-01T00:00:00", "ns") + np.timedelta64(day, "D")
-    raan = raan_for_ltan_rad(ltan, ep, 1234.5, sun)
-    back = local_time_of_ascending_node_h(raan, ep, 1234.5, sun)
-    assert abs((back - ltan + 12) % 24 - 12) < 1e-9
-
-
-def test_sun_synchronous_node_keeps_its_mean_local_time():
-    ep = "2026-01-01T00:00:00Z"
-    raan0 = raan_for_ltan_rad(18.0, ep)
-    t = np.linspace(0, 365 * 86400.0, 50)
-    mean_lt = local_time_of_ascending_node_h(raan0 + SUN_SYNCHRONOUS_RATE_RADPS * t, ep, t)
-    true_lt = local_time_of_ascending_node_h(raan0 + SUN_SYNCHRONOUS_RATE_RADPS * t, ep, t, "apparent")
-    assert np.max(np.abs(mean_lt - 18.0)) * 3600 < 2.0
-    swing_min = (true_lt.max() - true_lt.min()) * 60  # the equation of time: -14 to +16 min
-    assert 25 < swing_min < 35
-
-
-def test_ltan_validation():
-    with pytest.raises(ValueError, match="ltan_h"):
-        raan_for_ltan_rad(25.0, "2026-01-01T00:00:00Z")
-    with pytest.raises(ValueError, match="sun"):
-        sun_right_ascension_rad("2026-01-01T00:00:00Z", 0.0, "true")
 
 
 # ------------------------------------------------------------------------------- TerraSAR-X formation

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from constellations.walker import combine, walker, walker_delta, walker_star
 from sim.core.constants import DEFAULT_EARTH
 from sim.kernels.elements import nonsingular_to_cartesian, wrap_pi
+from tests.tolerances import ONE_MM
 
-ONE_MM = 1e-3
 ANGLE_TOL = 1e-12
 MU = DEFAULT_EARTH.mu_m3ps2
 

@@ -7,18 +7,32 @@ import pandas as pd
 import pytest
 
 from sim.core.constants import G0_MPS2, EarthModel
-from sim.engine.events import DetectorSettings, Event, EventQueue, Priority, locate_roots
-from sim.engine.fleet import ACTIVE, REENTERED, Fleet
-from sim.engine.manoeuvres import BurnTable, ImpulseTable, Plan
-from sim.engine.simulation import NS, EngineConfig, Fault, Simulation
+from sim.core.time import NS_PER_S as NS
+from sim.engine import (
+    ACTIVE,
+    REENTERED,
+    BurnTable,
+    DetectorSettings,
+    EngineConfig,
+    Event,
+    EventKind,
+    EventQueue,
+    Fault,
+    Fleet,
+    ImpulseTable,
+    Plan,
+    Priority,
+    Simulation,
+    locate_roots,
+)
 from sim.forces.atmosphere import ExponentialAtmosphere
 from sim.kernels.elements import keplerian_to_cartesian, mean_motion_radps
 from sim.kernels.mean_elements import cartesian_to_mean
 from sim.propagation.dynamics import Dynamics
 from sim.propagation.fleet import ForceModel
 from sim.propagation.numerical import propagate_fleet
+from tests.tolerances import ONE_MS
 
-ONE_MS = 1e-3
 EARTH = EarthModel()
 DAY_NS = 86400 * NS
 
@@ -77,21 +91,28 @@ def simulate(fleet, policy, days, atmosphere=None, sample_s=3600.0, **cfg):
 
 def test_queue_orders_by_time_then_priority_then_insertion():
     q = EventQueue()
-    q.push(Event(10, Priority.SAMPLE, "b"))
-    q.push(Event(10, Priority.MANOEUVRE, "a"))
-    q.push(Event(5, Priority.END, "first"))
-    q.push(Event(10, Priority.MANOEUVRE, "a2"))
-    assert [q.pop().kind for _ in range(4)] == ["first", "a", "a2", "b"]
+    q.push(Event(10, Priority.SAMPLE, EventKind.SAMPLE, {"name": "b"}))
+    q.push(Event(10, Priority.MANOEUVRE, EventKind.MANOEUVRE, {"name": "a"}))
+    q.push(Event(5, Priority.END, EventKind.END, {"name": "first"}))
+    q.push(Event(10, Priority.MANOEUVRE, EventKind.MANOEUVRE, {"name": "a2"}))
+    assert [q.pop().data["name"] for _ in range(4)] == ["first", "a", "a2", "b"]
     with pytest.raises(TypeError):
-        q.push(Event(1.5, 0, "x"))
+        q.push(Event(1.5, 0, EventKind.SAMPLE))
+
+
+def test_an_event_kind_is_a_member_of_the_enum():
+    assert Event(0, Priority.SAMPLE, "sample").kind is EventKind.SAMPLE  # a snapshot's name becomes the member
+    with pytest.raises(ValueError):
+        Event(0, Priority.SAMPLE, "no_such_kind")
 
 
 def test_queue_snapshot_round_trip_keeps_order():
     q = EventQueue()
     for k, (t, p) in enumerate([(3, 1), (1, 5), (3, 0), (1, 5)]):
-        q.push(Event(t, p, f"e{k}", {"k": k}))
+        q.push(Event(t, p, EventKind.TASK, {"k": f"e{k}"}))
     r = EventQueue.restore(q.snapshot())
-    assert [e.kind for e in (r.pop() for _ in range(4))] == ["e1", "e3", "e2", "e0"]
+    assert [e.data["k"] for e in (r.pop() for _ in range(4))] == ["e1", "e3", "e2", "e0"]
+    assert all(e["kind"] == "task" for e in q.snapshot())  # stored by name
 
 
 def test_node_crossing_located_to_a_millisecond():

@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.engine.advance import MEAN_MIN_GROUP
-from sim.engine.manoeuvres import ImpulseTable, Plan
+from sim.engine import MEAN_MIN_GROUP, FleetPropagator, ImpulseTable, Plan
 from sim.forces.atmosphere import ExponentialAtmosphere
 from tests.engine.test_engine import EARTH, NS, ScriptedPolicy, make_fleet, simulate
 
@@ -19,15 +18,13 @@ def _run(fidelity, plan=None, days=4.0, monkeypatch=None):
     fleet = make_fleet([550.0 + 0.5 * k for k in range(N_SATS)])
     calls = []
     if monkeypatch is not None:
-        from sim.engine.advance import FleetAdvance
-
-        real = FleetAdvance._propagate_group_mean
+        real = FleetPropagator._propagate_group_mean
 
         def counting(self, sel, dt_s, t0_ns):
             calls.append(len(sel))
             return real(self, sel, dt_s, t0_ns)
 
-        monkeypatch.setattr(FleetAdvance, "_propagate_group_mean", counting)
+        monkeypatch.setattr(FleetPropagator, "_propagate_group_mean", counting)
     sim, rec = simulate(fleet, ScriptedPolicy(plan or Plan()), days, atmosphere=ATM, sample_s=21600.0,
                         fidelity=fidelity)
     return sim, rec, calls

@@ -24,14 +24,13 @@ from sim.jobs.assemble import build_setup
 from sim.jobs.run import load_run_scenario
 from sim.kernels.injection import bias_increments
 from sim.kernels.mean_elements import cartesian_to_mean
+from tests.tolerances import ONE_MM, ONE_NRAD
 
 HERE = Path(__file__).resolve().parents[1]
 BIASED = HERE / "scenarios_ok" / "injection_biases.toml"
 WALKER = HERE.parent / "constellations" / "scenarios" / "walker_24_550.toml"
-ONE_MM = 1e-3
 #: Mean elements: eccentricity-vector components and angles after the Cartesian round trip.
 E_TOL = 1e-12
-ONE_NRAD = 1e-9
 DEG = math.radians(1.0)
 
 

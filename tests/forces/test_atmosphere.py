@@ -105,7 +105,7 @@ def test_vallado_fit_inside_one_band_is_exact(band, a, b):
     h = np.linspace(lo, hi, 11)[None, :]
     np.testing.assert_allclose(fit.density_kgpm3(h)[0], piecewise_density_kgpm3(h[0]), rtol=ROUNDOFF)
     assert abs(fit.c2_per_m2[0]) * (hi - lo) ** 2 < ROUNDOFF
-    assert fit.t_valid_until_s == np.inf
+    assert fit.valid_until_s == np.inf
 
 
 @pytest.mark.parametrize("span_km, tol_high, tol_mid, tol_low", [(20, 0.0033, 0.011, 0.033),
@@ -159,7 +159,7 @@ def test_msis_profile_is_cached_per_interval_aligned_to_utc_midnight():
     assert model.profile(2 * 3600.0 - 1.0) is p0 and model.profiles_computed == 1
     assert p0.t_start_s == pytest.approx(-3600.0) and p0.t_end_s == pytest.approx(2 * 3600.0)
     fit = model.local_fit(np.array([500e3]), np.array([520e3]), 2 * 3600.0)
-    assert fit.t_valid_until_s == pytest.approx(5 * 3600.0) and model.profiles_computed == 2
+    assert fit.valid_until_s == pytest.approx(5 * 3600.0) and model.profiles_computed == 2
     # The UT dependence of the global mean is real: the next interval differs, but by < 3 %.
     ratio = model.density_kgpm3(500e3, 2 * 3600.0) / model.density_kgpm3(500e3, 0.0)
     assert 0.0 < abs(ratio - 1.0) < 0.03

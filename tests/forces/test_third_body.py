@@ -15,13 +15,11 @@ from sim.kernels.elements import keplerian_to_cartesian
 from sim.propagation.dynamics import Dynamics
 from sim.propagation.fleet import ForceModel, pack_ephemeris_pars, propagate_states
 from sim.propagation.numerical import propagate_fleet
+from tests.tolerances import ONE_CM, ONE_M, ONE_MM
 
 EARTH = EarthModel()
 DAY_S = 86400.0
 EPOCH = np.datetime64("2026-01-01T00:00:00", "ns")
-ONE_MM = 1e-3
-ONE_CM = 1e-2
-ONE_M = 1.0
 #: The numpy and heyoka right-hand sides agree to rounding: the perturbation is compared after removing the
 #: ~8 m/s^2 central attraction (a few ulp, 2e-15 m/s^2); 5e-15 m/s^2 is 5e-9 of the Moon's tidal
 #: acceleration in LEO and 1e-6 of a typical SRP acceleration.
@@ -241,9 +239,10 @@ def test_engine_burns_keep_each_satellite_on_its_own_ephemeris_clock():
     """A finite burn and an impulse under Sun + Moon + SRP, flown by the engine (per-satellite clocks, shared
     batches), against the same arcs chained by hand with their start times since the epoch."""
     from sim.core.constants import G0_MPS2
+    from sim.core.time import NS_PER_S as NS
     from sim.engine.fleet import Fleet
     from sim.engine.manoeuvres import BurnTable, ImpulseTable, Plan, apply_impulse
-    from sim.engine.simulation import NS, EngineConfig, Simulation
+    from sim.engine.simulation import EngineConfig, Simulation
     from sim.kernels.mean_elements import cartesian_to_mean
     from sim.propagation.fleet import ConstantThrust
 

@@ -36,9 +36,9 @@ from sim.io.ccsds import (
     write_oem,
     write_opm,
 )
+from tests.tolerances import ONE_UM
 
 CASES = json.loads((Path(__file__).resolve().parents[1] / "reference" / "pc_cases.json").read_text())["cases"]
-ONE_UM = 1e-6
 #: Round trip km <-> m of a double: at most an ulp or two of the SI value.
 REL_ULP = 4e-16
 

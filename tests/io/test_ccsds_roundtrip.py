@@ -24,6 +24,7 @@ import pytest
 from sim.jobs.export.job import export_run
 from sim.jobs.run import run
 from sim.record.parquet import read_table
+from tests.scenarios import write_small_scenario
 
 #: Stated accuracy of an exported OEM between nodes (``keepsim export --interp-tolerance-m`` default), m.
 OEM_TOLERANCE_M = 1.0
@@ -31,43 +32,6 @@ OEM_TOLERANCE_M = 1.0
 CDM_FRAME_TOLERANCE_M = 5.0
 EPOCH = np.datetime64("2026-01-01T00:00:00", "ns")
 
-SCENARIO = """
-[scenario]
-name = "roundtrip"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = 0.3
-seed = 5
-
-[force_model]
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-id_prefix = "RT"
-
-[policy]
-kind = "deadband"
-check_interval_s = 3600.0
-
-[policy.deadband]
-max_decay_km = 0.03
-
-[output]
-sample_step_s = 60.0
-"""
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +110,9 @@ def orekit(tmp_path_factory):
 @pytest.fixture(scope="module")
 def dense_run(tmp_path_factory):
     base = tmp_path_factory.mktemp("rt")
-    (base / "scn.toml").write_text(SCENARIO)
+    # sampled every 60 s (exported at 300 s, compared in between); a 30 m deadband, checked hourly, burns
+    write_small_scenario(base / "scn.toml", name="roundtrip", duration_days=0.3, id_prefix="RT",
+                         check_interval_s=3600.0, max_decay_km=0.03, sample_step_s=60.0)
     out = base / "run"
     run(base / "scn.toml", out, progress=False)
     return out

@@ -18,7 +18,6 @@ from sim.io.ccsds import OemSegment, write_oem
 from sim.io.imports import (
     ImportFileError,
     detect_format,
-    eme2000_to_teme_matrix,
     frame_to_teme_matrix,
     hermite_interpolate,
     lagrange_interpolate,
@@ -28,27 +27,17 @@ from sim.io.scenario.loader import load_scenario, load_scenario_text
 from sim.jobs.assemble import build_setup
 from sim.jobs.run import load_run_scenario
 from sim.kernels.elements import keplerian_to_cartesian
+from sim.kernels.rotations import eme2000_to_teme_matrix
+from tests.scenarios import import_scenario_head
+from tests.tolerances import ONE_MM, ONE_MM_PER_S
 
-ONE_MM = 1e-3
-ONE_MM_PER_S = 1e-3
 TLE_DIR = Path(__file__).resolve().parents[1] / "reference" / "tle"
 EARTH = EarthModel()
-
-HEAD = """
-[scenario]
-epoch_utc = "{epoch}"
-duration_days = 1.0
-
-[spacecraft]
-mass_kg = 100.0
-drag_area_m2 = 1.0
-propellant_kg = 1.0
-"""
 
 
 def scenario(tmp_path, epoch: str, imports: str, extra: str = "") -> Path:
     path = tmp_path / "scn.toml"
-    path.write_text(HEAD.format(epoch=epoch) + extra + imports)
+    path.write_text(import_scenario_head(epoch) + extra + imports)
     return path
 
 

@@ -15,11 +15,14 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sim.core.constants import EARTH_RE_M, JULIAN_YEAR_S
+from policies.base import PolicyContext, policy_from_config, validate_policy_table
+from sim.core.constants import EARTH_RE_M, JULIAN_YEAR_S, EarthModel
 from sim.core.errors import ConfigError, ScenarioError
+from sim.forces.atmosphere import atmosphere_from_settings, make_atmosphere
 from sim.io.scenario.loader import apply_overrides, field_name, load_scenario, load_scenario_text
 from sim.io.schema import fields as schema
 from sim.io.tomlpos import TomlLocator
+from tests.tolerances import ONE_MM, ONE_NRAD
 
 HERE = Path(__file__).resolve().parents[1]
 BROKEN = sorted((HERE / "scenarios_broken").glob("*.toml"))
@@ -27,8 +30,6 @@ OK = sorted((HERE / "scenarios_ok").glob("*.toml"))
 WALKER = HERE / "scenarios_ok" / "walker.toml"
 #: ``file:line: field: message``; the field may hold a quoted policy name, the message anything.
 MESSAGE = re.compile(r"^(?P<file>.+?):(?P<line>\d+): (?P<field>.+?): (?P<msg>.+)$")
-ONE_MM = 1e-3
-ONE_NRAD = 1e-9
 
 
 def deadband_hook(kind: str, table: dict) -> object:
@@ -160,8 +161,8 @@ def test_walker_resolves_to_si():
     sat = scn.satellites[0]
     assert abs(sat.a_m - 6928137.0) < ONE_MM and sat.elements == "mean" and sat.element_set == "keplerian"
     assert sat.spacecraft.drag_area_m2 == 2.7 and sat.spacecraft.cd == 2.2  # override + inherited
-    assert scn.force_model.atmosphere_spec() == {
-        "model": "exponential", "rho0_kgpm3": 3.614e-13, "h0_m": 700e3, "scale_height_m": 88667.0}
+    fm = scn.force_model
+    assert (fm.atmosphere, fm.rho0_kgpm3, fm.h0_m, fm.scale_height_m) == ("exponential", 3.614e-13, 700e3, 88667.0)
     assert scn.policy.kind == "deadband" and scn.policy.config == {"max_decay_km": 1.0}
     assert scn.policy.check_interval_s == 86400.0
     assert scn.output.sample_step_s == 3600.0 and scn.formation is None and scn.faults == ()
@@ -185,18 +186,51 @@ def test_altitude_of_an_explicit_satellite_becomes_a():
 def test_nrlmsis_specs(tmp_path):
     base = WALKER.read_text().split("[force_model]")[0] + WALKER.read_text().split("scale_height_km = 88.667")[1]
     const = load_scenario_text(base + '\n[force_model]\natmosphere = "nrlmsis"\nf107_sfu = 120\n', "c.toml")
-    assert const.force_model.atmosphere_spec() == {"model": "nrlmsis", "f107_sfu": 120.0, "f107a_sfu": 150.0,
-                                                   "ap": 15.0}
+    fm = const.force_model
+    assert (fm.atmosphere, fm.solar_activity, fm.f107_sfu, fm.f107a_sfu, fm.ap) == ("nrlmsis", "constant", 120.0, 150.0,
+                                                                                   15.0)
     sub = tmp_path / "scen"
     sub.mkdir()
     (sub / "f107.txt").write_text("2026-01-01 150 150 15\n")
     path = sub / "msis.toml"
     path.write_text(base + '\n[force_model]\natmosphere = "nrlmsis"\nsolar_activity = "table"\n'
                     'solar_activity_file = "f107.txt"\n')
-    spec = load_scenario(path).force_model.atmosphere_spec()
-    assert spec == {"model": "nrlmsis", "solar_activity": {"kind": "table", "file": str((sub / "f107.txt").resolve())}}
-    assert Path(spec["solar_activity"]["file"]).is_absolute()
+    fm = load_scenario(path).force_model
+    assert (fm.atmosphere, fm.solar_activity, fm.solar_activity_file) == ("nrlmsis", "table",
+                                                                          str((sub / "f107.txt").resolve()))
+    assert Path(fm.solar_activity_file).is_absolute()
 
+
+
+@pytest.mark.parametrize("table, spec", [
+    ('atmosphere = "vallado"', {"model": "vallado"}),
+    ('atmosphere = "exponential"\nrho0_kgpm3 = 3.614e-13\nh0_km = 700.0\nscale_height_km = 88.667',
+     {"model": "exponential", "rho0_kgpm3": 3.614e-13, "h0_m": 700e3, "scale_height_m": 88667.0}),
+    ('atmosphere = "nrlmsis"\nf107_sfu = 120', {"model": "nrlmsis", "f107_sfu": 120.0, "f107a_sfu": 150.0, "ap": 15.0}),
+    ('atmosphere = "nrlmsis"\nsolar_activity = "cycle"\nap = 20',
+     {"model": "nrlmsis", "solar_activity": {"kind": "cycle", "f107_min_sfu": 70.0, "f107_max_sfu": 180.0,
+                                             "cycle_min_epoch_utc": "2019-12-01T00:00:00Z",
+                                             "cycle_period_s": 11.0 * 365.25 * 86400.0, "ap": 20.0}}),
+], ids=["vallado", "exponential", "nrlmsis-constant", "nrlmsis-cycle"])
+def test_the_validated_force_model_builds_the_atmosphere_its_plain_table_gives(table, spec):
+    """The loaded [force_model] goes to the factory as it is (validated once, no dict round trip) and gives the
+    atmosphere that the same model written as a plain table (the propagate JSON form) gives."""
+    base = WALKER.read_text().split("[force_model]")[0] + WALKER.read_text().split("scale_height_km = 88.667")[1]
+    scn = load_scenario_text(base + "\n[force_model]\n" + table + "\n", "a.toml")
+    built, ref = atmosphere_from_settings(scn.force_model, scn.epoch), make_atmosphere(spec, scn.epoch)
+    h_m = np.array([300e3, 500e3, 800e3])
+    assert type(built) is type(ref)
+    np.testing.assert_array_equal(built.density_kgpm3(h_m, 3600.0), ref.density_kgpm3(h_m, 3600.0))
+
+
+def test_the_policy_gets_the_config_validated_at_load():
+    """A policy table is validated once, at load: the policy is built from ``Scenario.policy.config`` as it is."""
+    scn = load_scenario(WALKER, validate_policy=validate_policy_table)
+    ctx = PolicyContext(earth=EarthModel(), epoch=scn.epoch, check_interval_s=86400.0, seed=0, ids=(),
+                        group=np.zeros(0, int), slot=np.zeros(0, int), nominal_mean=np.zeros((0, 6)))
+    policy = policy_from_config(scn.policy.kind, scn.policy.config, ctx)
+    assert policy.config is scn.policy.config and policy.config.max_decay_m == 1e3
+    assert policy_from_config("none", None, ctx).config == validate_policy_table("none", {})
 
 def test_every_field_is_documented():
     for sec in schema.SECTIONS:

@@ -18,18 +18,16 @@ from sgp4.api import Satrec, jday
 from sim.core.time import gmst_rad
 from sim.io.tle import (
     TLEFormatError,
-    equation_of_equinoxes_rad,
     parse_omm_kvn,
     parse_omm_xml,
     parse_tle,
     propagate_catalogue,
     read_catalogue,
-    teme_to_tod_matrix,
     tle_checksum,
 )
+from sim.kernels.rotations import equation_of_equinoxes_rad, teme_to_tod_matrix
+from tests.tolerances import ONE_MM, ONE_MM_PER_S
 
-ONE_MM = 1e-3
-ONE_MM_PER_S = 1e-3
 ARCSEC = np.deg2rad(1.0 / 3600.0)
 REF = Path(__file__).resolve().parents[1] / "reference" / "tle"
 

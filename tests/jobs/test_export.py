@@ -15,59 +15,22 @@ import pytest
 import sim.jobs.export.job as export_mod
 from sim.core.errors import KeepsimError
 from sim.io.ccsds import read_oem, read_opm
-from sim.io.imports import eme2000_to_teme_matrix
-from sim.jobs.export.job import CSV_COLUMNS, add_export_arguments, export_main, export_run, oem_segments, safe_file_stem
+from sim.jobs.arguments import add_export_arguments
+from sim.jobs.export.job import CSV_COLUMNS, export_main, export_run, oem_segments, safe_file_stem
 from sim.jobs.run import run
+from sim.kernels.rotations import eme2000_to_teme_matrix
 from sim.record.parquet import read_table
+from tests.scenarios import write_small_scenario
+from tests.tolerances import ONE_MM, ONE_UM_PER_S
 
-ONE_MM = 1e-3
-ONE_UM_PER_S = 1e-6
 EPOCH = np.datetime64("2026-01-01T00:00:00", "ns")
 
-SCENARIO = """
-[scenario]
-name = "export-test"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = 0.6
-seed = 3
-
-[force_model]
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-id_prefix = "A/B"
-
-[policy]
-kind = "deadband"
-check_interval_s = 7200.0
-
-[policy.deadband]
-max_decay_km = 0.05
-
-[output]
-sample_step_s = 300.0
-"""
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     base = tmp_path_factory.mktemp("export")
-    scn = base / "scn.toml"
-    scn.write_text(SCENARIO)
+    scn = write_small_scenario(base / "scn.toml", name="export-test", duration_days=0.6, seed=3, id_prefix="A/B")
     out = base / "run"
     run(scn, out, progress=False)
     return out

@@ -65,12 +65,12 @@ def test_run_directory_classes_are_handled(env, target):
 
 def test_the_lifecycle_oracles_can_fail(env, monkeypatch):
     """A bad output path that reaches the work, and a resume that exits 0 with rows missing, are FAIL."""
-    import sim.jobs.cli
     import sim.jobs.finalize
+    import sim.jobs.propagate
     import sim.jobs.run
 
     work, _ = env
-    for user in (sim.jobs.run, sim.jobs.cli):  # the modules that call it (patched where it is looked up)
+    for user in (sim.jobs.run, sim.jobs.propagate):  # the modules that call it (patched where it is looked up)
         monkeypatch.setattr(user, "check_output_file", lambda path, option: path)
     case = json.dumps({"command": "run", "option": "--rrd", "kind": "fifo"}).encode()
     assert fh.check_outpath(case, work).status == "FAIL"

@@ -12,11 +12,11 @@ import subprocess
 import sys
 import termios
 import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import ROOT, cli_argv
+
 SCENARIO = ROOT / "constellations" / "scenarios" / "walker_24_550.toml"
 #: A run of about 0.4 simulated days: a few seconds of wall time.
 YEARS = "0.001"
@@ -76,7 +76,7 @@ def test_bar_is_silent_off_a_terminal():
 @pytest.fixture(scope="module")
 def pty_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "walker"
-    return _under_pty([sys.executable, "-m", "sim.jobs.cli", "run", str(SCENARIO), "--years", YEARS, "--out", str(out)])
+    return _under_pty(cli_argv("run", str(SCENARIO), "--years", YEARS, "--out", str(out)))
 
 
 def test_run_shows_simulated_days_and_eta_on_a_terminal(pty_run):
@@ -95,14 +95,14 @@ def test_run_table_prints_only_what_the_policy_tracks(pty_run):
 
 
 def test_run_is_quiet_in_a_pipe(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sim.jobs.cli", "run", str(SCENARIO), "--years", YEARS, "--out",
-                           str(tmp_path / "w")], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    proc = subprocess.run(cli_argv("run", str(SCENARIO), "--years", YEARS, "--out", str(tmp_path / "w")),
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "ETA" not in proc.stderr and "\r" not in proc.stderr
 
 
 def test_summary_lines_keep_a_tracked_column():
-    from sim.jobs.demo import summary_lines
+    from sim.jobs.report import summary_lines
 
     summary = {"scenario": "s", "policy": "absolute", "seed": 1, "duration_days": 1.0, "wall_time_s": 0.5,
                "totals": {"dv_total_mps": 0.2, "dv_per_sat_per_year_mps": 36.5, "n_manoeuvres": 2},

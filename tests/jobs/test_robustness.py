@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -25,51 +24,14 @@ from sim.core.constants import EarthModel
 from sim.jobs.cli import main
 from sim.kernels.elements import keplerian_to_cartesian
 from sim.record.parquet import read_table
+from tests.helpers import ROOT, cli_argv, cli_env
+from tests.scenarios import write_small_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
 ENOSPC = 28
-SCENARIO = """
-[scenario]
-name = "robust"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = {days}
-seed = 5
-
-[force_model]
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-
-[policy]
-kind = "deadband"
-check_interval_s = 7200.0
-
-[policy.deadband]
-max_decay_km = 0.05
-
-[output]
-sample_step_s = 300.0
-"""
 
 
 def scenario(tmp_path, days=0.5) -> Path:
-    path = tmp_path / "scn.toml"
-    path.write_text(SCENARIO.format(days=days))
-    return path
+    return write_small_scenario(tmp_path / "scn.toml", name="robust", duration_days=days)
 
 
 def propagate_input(tmp_path) -> Path:
@@ -183,9 +145,8 @@ def test_failing_rename_keeps_the_committed_parts_readable(tmp_path, capsys, mon
 @pytest.mark.slow
 def test_sigterm_flushes_and_leaves_a_resumable_directory(tmp_path):
     out = tmp_path / "run"
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.Popen([sys.executable, "-m", "sim.jobs.cli", "run", str(scenario(tmp_path, days=1.5)), "--out",
-                             str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cli_argv("run", str(scenario(tmp_path, days=1.5)), "--out", str(out)), cwd=ROOT,
+                            env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60.0
     while not (out / "checkpoint.npz").exists():  # the handler is installed before the first checkpoint
         assert proc.poll() is None, proc.communicate()

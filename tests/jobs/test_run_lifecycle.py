@@ -14,7 +14,6 @@ from __future__ import annotations
 import fcntl
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -22,47 +21,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import sim.jobs.finalize
+import sim.jobs.run
 import sim.jobs.rundir
 from sim.jobs.cli import main
 from sim.record.parquet import read_table
+from tests.helpers import interrupt_run, run_cli_child, tree_snapshot
+from tests.scenarios import write_small_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = """
-[scenario]
-name = "lifecycle"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = 0.25
-seed = 5
-
-[force_model]
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-
-[policy]
-kind = "deadband"
-check_interval_s = 7200.0
-
-[policy.deadband]
-max_decay_km = 0.05
-
-[output]
-sample_step_s = 300.0
-"""
 TABLES = ("samples", "manoeuvres", "events")
 N_SAMPLES = 2 * (int(0.25 * 86400 / 300) + 1)  # two satellites, one row each per sample
 #: Every kill point: parts flushed before the first checkpoint, checkpoints (one per 24 samples; the 4th is the
@@ -80,17 +46,15 @@ def _kill(step, n):
 
 
 @pytest.fixture()
-def scn(tmp_path) -> Path:
-    path = tmp_path / "scn.toml"
-    path.write_text(SCENARIO)
-    return path
+def scn(small_scenario_file) -> Path:
+    return small_scenario_file(name="lifecycle")
 
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """An uninterrupted run with a recording: its tables and summary."""
     base = tmp_path_factory.mktemp("ref")
-    (base / "scn.toml").write_text(SCENARIO)
+    write_small_scenario(base / "scn.toml", name="lifecycle")
     assert main(["run", str(base / "scn.toml"), "--out", str(base / "run"), "--rrd", str(base / "run.rrd")]) == 0
     return base / "run"
 
@@ -138,26 +102,17 @@ def test_a_kill_while_resuming_a_kill_still_resumes(tmp_path, scn, reference, mo
         pd.testing.assert_frame_equal(read_table(out, name), read_table(reference, name))
 
 
-def _child(argv: list[str], fault: str | None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    env.pop("KEEPSIM_FAULT_AT", None)
-    if fault:
-        env["KEEPSIM_FAULT_AT"] = fault
-    return subprocess.run([sys.executable, "-m", "sim.jobs.cli", *argv], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)
-
-
 def test_a_real_exit_and_a_real_sigterm_during_finalisation(tmp_path, scn, reference):
     # os._exit after the commit record and the first rename: the resume completes the commit
     out = tmp_path / "exit"
-    proc = _child(["run", str(scn), "--out", str(out)], "finalize:6")
+    proc = run_cli_child(["run", str(scn), "--out", str(out)], "finalize:6")
     assert proc.returncode == sim.jobs.rundir.FAULT_EXIT, proc.stderr
     assert (out / "finalize.json").exists()
     assert main(["run", "--resume", str(out)]) == 0
     same_run(out, reference)
     # SIGTERM while the tables are staged (before the commit point): a clean stop, exit 143, resumable
     out = tmp_path / "term"
-    proc = _child(["run", str(scn), "--out", str(out)], "finalize:3:term")
+    proc = run_cli_child(["run", str(scn), "--out", str(out)], "finalize:3:term")
     assert proc.returncode == 143, proc.stderr
     assert proc.stderr.strip().endswith(f"keepsim run --resume {out}"), proc.stderr
     assert not (out / "summary.json").exists() and (out / "checkpoint.npz").exists()
@@ -189,23 +144,15 @@ def test_a_directory_that_is_not_a_run_is_left_alone(tmp_path, scn, capsys):
 
 
 def test_an_unfinished_run_is_not_started_over_without_overwrite(tmp_path, scn, capsys):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scn, out, stop_after_samples=48, progress=False)
+    out = interrupt_run(scn, tmp_path / "run", 48)
     assert main(["run", str(scn), "--out", str(out)]) == 2
     assert "holds an unfinished run" in capsys.readouterr().err
     assert main(["run", str(scn), "--out", str(out), "--overwrite"]) == 0
 
 
 def test_a_second_process_is_locked_out(tmp_path, scn, capsys):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scn, out, stop_after_samples=24, progress=False)
-    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
+    out = interrupt_run(scn, tmp_path / "run", 24)
+    before = tree_snapshot(out)
     fd = os.open(out / ".keepsim.lock", os.O_RDWR)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running keepsim holds it
@@ -214,7 +161,7 @@ def test_a_second_process_is_locked_out(tmp_path, scn, capsys):
             assert "another keepsim process is using this run directory" in capsys.readouterr().err
     finally:
         os.close(fd)
-    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
+    assert tree_snapshot(out) == before
     assert main(["run", "--resume", str(out)]) == 0
 
 
@@ -223,48 +170,37 @@ def test_a_second_process_is_locked_out(tmp_path, scn, capsys):
                                          (["--seed", "3"], "--seed"), (["--out", "x"], "--out"),
                                          (["SCN"], "SCENARIO"), (["--overwrite"], "--overwrite")])
 def test_resume_refuses_what_cannot_apply(tmp_path, scn, extra, word, capsys):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scn, out, stop_after_samples=24, progress=False)
-    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
+    out = interrupt_run(scn, tmp_path / "run", 24)
+    before = tree_snapshot(out)
     argv = ["run", *[str(scn) if a == "SCN" else a for a in extra], "--resume", str(out)]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("keepsim run: --resume: ") and word in err, err
-    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
+    assert tree_snapshot(out) == before
 
 
 def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path, scn, capsys):
     out = tmp_path / "run"
     assert main(["run", str(scn), "--out", str(out)]) == 0
     capsys.readouterr()
-    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
+    before = tree_snapshot(out)
     assert main(["run", "--resume", str(out)]) == 0
     captured = capsys.readouterr()
     assert f"keepsim run: {out}: this run has already finished; nothing changed" in captured.err
     assert "lifecycle  policy=deadband" in captured.out
-    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
+    assert tree_snapshot(out) == before
     assert not (out / "parts").exists()
 
 
 # -- damaged run state: clear errors naming the file, checked before anything is simulated ----------------------
 @pytest.fixture()
-def interrupted(tmp_path, scn, monkeypatch):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scn, out, stop_after_samples=72, progress=False)
-    return out
+def interrupted(tmp_path, scn):
+    return interrupt_run(scn, tmp_path / "run", 72)
 
 
-def _no_simulation(monkeypatch):
-    import sim.jobs.run
-
+def _no_simulation(monkeypatch, why: str = "the damaged directory must be refused before anything is simulated"):
     def fail(*a, **k):
-        raise AssertionError("the damaged directory must be refused before anything is simulated")
+        raise AssertionError(why)
 
     monkeypatch.setattr(sim.jobs.run, "make_simulation", fail)
 
@@ -321,12 +257,7 @@ def test_parts_beyond_the_checkpoint_are_dropped_and_rewritten(interrupted, refe
 
 # -- output paths, checked before the work starts ----------------------------------------------------------------
 def _refused_before_work(argv, monkeypatch, capsys, *words):
-    import sim.jobs.run
-
-    def fail(*a, **k):
-        raise AssertionError("output paths must be checked before the work starts")
-
-    monkeypatch.setattr(sim.jobs.run, "make_simulation", fail)
+    _no_simulation(monkeypatch, "output paths must be checked before the work starts")
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.split("\n")) == 1 and "internal error" not in err, err
@@ -410,9 +341,6 @@ def test_screen_days_are_bounded(tmp_path, scn, days, capsys):
 
 
 def test_summary_json_is_strict_json(tmp_path, scn, monkeypatch):
-    import sim.jobs.finalize
-    import sim.jobs.run
-
     real = sim.jobs.finalize.summarise
     monkeypatch.setattr(sim.jobs.finalize, "summarise", lambda *a: {**real(*a), "undefined": float("nan"),
                                                            "numpy": np.float64(1.5), "far": [np.inf]})

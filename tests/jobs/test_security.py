@@ -15,34 +15,9 @@ import pytest
 
 from sim.core.errors import KeepsimError
 from sim.jobs.cli import main
+from tests.helpers import interrupt_run
+from tests.scenarios import import_scenario_head, small_scenario
 
-SCENARIO = """
-[scenario]
-name = "security"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = 0.4
-seed = 5
-
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 10.0
-propellant_kg = 20.0
-
-[[shells]]
-kind = "walker-delta"
-altitude_km = 400.0
-inclination_deg = 53.0
-total = 2
-planes = 2
-phasing = 0
-
-[policy]
-kind = "{kind}"
-check_interval_s = 7200.0
-{extra}
-[output]
-sample_step_s = 600.0
-"""
 PLUGIN = '''
 from pathlib import Path
 
@@ -73,9 +48,16 @@ def plugin(tmp_path, monkeypatch):
     sys.modules.pop("evil_plugin", None)
 
 
+def scenario_text(kind="deadband", extra="") -> str:
+    """0.4 days of the small scenario under policy ``kind`` (deadband at its defaults), the default force model,
+    sampled every 10 min; ``extra``: more ``[policy.<name>]`` sub-tables."""
+    return small_scenario(name="security", duration_days=0.4, exponential_atmosphere=False, policy=kind,
+                          max_decay_km=None, policy_tables=extra, sample_step_s=600.0)
+
+
 def scenario(tmp_path, kind="deadband", extra="") -> Path:
     path = tmp_path / f"scn_{abs(hash((kind, extra)))}.toml"
-    path.write_text(SCENARIO.format(kind=kind, extra=extra))
+    path.write_text(scenario_text(kind, extra))
     return path
 
 
@@ -113,11 +95,7 @@ def test_compare_runs_a_plugin_only_with_allow_plugin(tmp_path, plugin, capsys):
 
 
 def test_resume_never_imports_a_plugin_named_in_the_run_directory(tmp_path, plugin, capsys):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scenario(tmp_path), out, stop_after_samples=24, progress=False)
+    out = interrupt_run(scenario(tmp_path), tmp_path / "run", 24)
     opts = json.loads((out / "run.json").read_text())
     opts["policy"] = "evil_plugin:Quiet"  # a tampered run directory
     (out / "run.json").write_text(json.dumps(opts))
@@ -128,12 +106,7 @@ def test_resume_never_imports_a_plugin_named_in_the_run_directory(tmp_path, plug
 
 
 def test_a_plugin_run_resumes_only_with_allow_plugin_again(tmp_path, plugin, capsys):
-    from sim.jobs.run import RunInterrupted, run
-
-    out = tmp_path / "run"
-    with pytest.raises(RunInterrupted):
-        run(scenario(tmp_path, kind="evil_plugin:Quiet"), out, stop_after_samples=24, progress=False,
-            allow_plugin=True)
+    out = interrupt_run(scenario(tmp_path, kind="evil_plugin:Quiet"), tmp_path / "run", 24, allow_plugin=True)
     plugin.unlink()
     sys.modules.pop("evil_plugin", None)
     assert main(["run", "--resume", str(out)]) == 2
@@ -143,19 +116,8 @@ def test_a_plugin_run_resumes_only_with_allow_plugin_again(tmp_path, plugin, cap
 
 
 # -- [[imports]] errors quote a token at most ----------------------------------------------------------------------
-IMPORT_SCENARIO = """
-[scenario]
-epoch_utc = "2006-06-26T00:00:00Z"
-duration_days = 1.0
-
-[spacecraft]
-mass_kg = 100.0
-drag_area_m2 = 1.0
-propellant_kg = 1.0
-
-[[imports]]
-file = "{file}"
-"""
+def import_scenario(file: str) -> str:
+    return import_scenario_head("2006-06-26T00:00:00Z") + f'\n[[imports]]\nfile = "{file}"\n'
 
 
 @pytest.mark.parametrize("name, text, secret", [
@@ -167,7 +129,7 @@ file = "{file}"
 def test_an_import_error_does_not_echo_the_file(tmp_path, capsys, name, text, secret):
     (tmp_path / name).write_text(text)
     path = tmp_path / "imp.toml"
-    path.write_text(IMPORT_SCENARIO.format(file=name))
+    path.write_text(import_scenario(name))
     assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "imports[0].file: " in err and secret not in err, err
@@ -177,7 +139,7 @@ def test_an_import_error_still_names_the_offending_token(tmp_path, capsys):
     (tmp_path / "t.tle").write_text("ISS (ZARYA)\n1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  "
                                     "2927\ngarbage secret line\n")
     path = tmp_path / "imp.toml"
-    path.write_text(IMPORT_SCENARIO.format(file="t.tle"))
+    path.write_text(import_scenario("t.tle"))
     assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 2
     assert "t.tle:3: TLE line 2 line number (column 1): expected '2 ', got 'ga'" in capsys.readouterr().err
 
@@ -193,7 +155,7 @@ def test_satellite_ids_are_checked_at_input(tmp_path, sat_id, words):
     extra = f"\n[[satellites]]\nid = {json.dumps(sat_id)}\na_km = 6778.0\ne = 0.001\ni_deg = 53.0\nraan_deg = 0.0\n" \
             "argp_deg = 0.0\nmean_anomaly_deg = 0.0\n"
     path = tmp_path / "ids.toml"
-    path.write_text(SCENARIO.format(kind="none", extra="") + extra)
+    path.write_text(scenario_text("none") + extra)
     with pytest.raises(ScenarioError) as err:
         load_run_scenario(path)
     assert any(": satellites[0].id: " in m and words in m for m in err.value.messages), err.value.messages

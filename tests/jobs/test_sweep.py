@@ -26,8 +26,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sim.core.errors import ConfigError
+from sim.jobs.arguments import add_sweep_arguments
 from sim.jobs.run import load_run_scenario
-from sim.jobs.sweep.job import add_sweep_arguments, plan_sweep, run_sweep
+from sim.jobs.sweep.job import plan_sweep, run_sweep
 from sim.jobs.sweep.spec import DISTRIBUTIONS, bind, draw, parse_varies, parse_vary, run_seed, variant
 from sim.jobs.sweep.table import NONDETERMINISTIC, PERCENTILES
 

@@ -19,20 +19,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad, solve_ivp
 
-from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, SUN_MEAN_MOTION_RADPS
+from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M
 from sim.forces.gravity import acceleration_eci_mps2
 from sim.kernels import linear as L
 from sim.kernels.elements import mean_to_true_latitude, nonsingular_to_cartesian
 from sim.kernels.frames import relative_rtn
+from tests.tolerances import ONE_MM, ONE_UM
 
 MU = EARTH_MU_M3PS2
 R0 = EARTH_RE_M + 700e3
 V0 = np.sqrt(MU / R0)
 LAM = V0 / R0
 PERIOD = 2.0 * np.pi / LAM
-ONE_MM = 1e-3
-ONE_UM = 1e-6
-ONE_UMPS = 1e-6
 REL_TIGHT = 1e-10
 
 
@@ -317,14 +315,6 @@ def test_equatorial_reference_has_no_node_difference():
         L.cylindrical_to_element_differences(R0, MU, np.zeros(6), 0.0, 0.0, latitude="mean")
     with pytest.raises(ValueError, match="latitude"):
         L.element_differences_to_cylindrical(R0, MU, np.zeros(6), 1.0, 0.0, latitude="eccentric")
-
-
-def test_j2_rates_sun_synchronous_inclination():
-    """The node rate equals the Sun's mean motion at the well-known SSO inclination (98.19 deg at 700 km)."""
-    incs = np.radians(np.linspace(98.0, 98.4, 4001))
-    raan_dot, _ = L.j2_secular_rates_radps(R0, incs, MU, EARTH_RE_M, EARTH_J2)
-    i_sso = np.degrees(incs[np.argmin(np.abs(raan_dot - SUN_MEAN_MOTION_RADPS))])
-    assert i_sso == pytest.approx(98.19, abs=0.02)
 
 
 def test_secular_drift_response():

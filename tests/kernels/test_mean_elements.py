@@ -23,17 +23,17 @@ from sim.kernels.mean_elements import (
     mean_to_osculating,
     mean_to_true_latitude_elements,
     osculating_to_mean,
-    secular_rates,
     short_period_terms,
     true_to_mean_latitude_elements,
 )
+from sim.kernels.secular import secular_rates
+from tests.tolerances import ONE_MM
 
 EARTH = EarthModel()
 EARTH_ZONALS = EarthModel().with_zonals(6)
 RE = EARTH.re_m
 MU = EARTH.mu_m3ps2
 J2 = EARTH.j2
-ONE_MM = 1e-3
 #: Round-trip tolerance (relative for a, absolute for ex, ey and angles in rad).
 ROUND_TRIP = 1e-9
 #: Brief's bound on the peak-to-peak of the mean semi-major axis over 7 days under J2.

@@ -14,7 +14,6 @@ from sim.kernels.frames import relative_rtn
 from sim.kernels.roe import (
     deputy_from_roe,
     ei_angle_rad,
-    j2_secular_rates_radps,
     min_rn_separation_m,
     propagate_chief_secular_j2,
     propagate_roe_j2,
@@ -23,10 +22,9 @@ from sim.kernels.roe import (
     rtn_from_mean,
     rtn_from_roe,
 )
+from sim.kernels.secular import j2_secular_rates_radps
+from tests.tolerances import ONE_CM, ONE_M, ONE_MM
 
-ONE_MM = 1e-3
-ONE_CM = 1e-2
-ONE_M = 1.0
 MU = DEFAULT_EARTH.mu_m3ps2
 A_TSX_M = 6892.945e3  # D'Amico & Montenbruck (2006) test-case semi-major axis
 I_SSO = np.deg2rad(97.44)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import ROOT, root_pythonpath
+
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 
@@ -35,7 +35,7 @@ def test_absolute_vs_relative_notebook_runs(tmp_path, monkeypatch):
     monkeypatch.setenv("KEEPSIM_NOTEBOOK_YEARS", "0.02")
     monkeypatch.setenv("KEEPSIM_NOTEBOOK_OUT", str(tmp_path / "out"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    monkeypatch.setenv("PYTHONPATH", root_pythonpath())
     nb = nbformat.read(ROOT / "notebooks" / "absolute_vs_relative.ipynb", as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     assert (tmp_path / "out" / "comparison.csv").exists()

@@ -3,15 +3,13 @@ jupytext ``.py`` and must stay in sync with it)."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import pytest
+
+from tests.helpers import ROOT, root_pythonpath
 
 nbclient = pytest.importorskip("nbclient")
 jupytext = pytest.importorskip("jupytext")
 
-ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOK = ROOT / "notebooks" / "tandem_x.py"
 HORIZON_DAYS = 2.0
 
@@ -22,7 +20,7 @@ def test_tandem_x_notebook_executes(tmp_path, monkeypatch):
     monkeypatch.setenv("TANDEM_X_HORIZON_DAYS", str(HORIZON_DAYS))
     monkeypatch.setenv("TANDEM_X_OUT", str(tmp_path))
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("PYTHONPATH", root_pythonpath())
     client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
                                      resources={"metadata": {"path": str(ROOT)}})
     client.execute()

@@ -7,12 +7,11 @@ it must finish without an error and leave its sweep's tables.
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import ROOT, root_pythonpath
+
 NOTEBOOK = ROOT / "notebooks" / "budget_sweep.ipynb"
 SCRIPT = ROOT / "notebooks" / "budget_sweep.py"
 
@@ -34,7 +33,7 @@ def test_the_notebook_runs_on_a_short_horizon(tmp_path, monkeypatch):
     monkeypatch.setenv("KEEPSIM_NOTEBOOK_DAYS", "2")
     monkeypatch.setenv("KEEPSIM_NOTEBOOK_SAMPLES", "3")
     monkeypatch.setenv("KEEPSIM_NOTEBOOK_OUT", str(tmp_path))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    monkeypatch.setenv("PYTHONPATH", root_pythonpath())
     nb = nbformat.read(NOTEBOOK, as_version=4)
     nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}}).execute()

@@ -123,7 +123,7 @@ def test_avoidance_brings_pc_below_threshold_in_nonlinear_propagation(tmp_path):
     sim, setup, rec = _build(tmp_path, plant=(t_c, None))
     hooks = _hooks(sim)
     cfg = hooks.config
-    rows, rep = hooks.planner.plan(sim, 0, 0)
+    rows, rep = hooks.planner.plan(sim.context, 0, 0)
     assert rep["pc_before"] > cfg.pc_threshold
     assert rows and rep["ok"] and rep["pc_after"] <= cfg.pc_threshold
     assert all(r["t_ns"] < t_c * NS for r in rows)
@@ -162,7 +162,7 @@ def test_plan_screen_shifts_a_burn_that_would_create_a_conjunction(tmp_path):
     assert hooks.screener.screen(*args, impulses=[(0, t_b, np.array(dv))], primaries=[0]).action.any()
     plan = Plan(impulses=ImpulseTable.from_rows([{"sat_id": f.ids[0], "t_ns": int(t_b * NS), "dv_t_mps": dv[1],
                                                   "kind": "keeping", "policy": "test"}]))
-    out = sim.plan_screen(plan, sim.view(nav_noise=False), sim)
+    out = sim.plan_screen(plan, sim.context)
     kinds = [e["kind"] for e in rec.events]
     assert "plan_shifted" in kinds or "plan_deferred" in kinds
     if len(out.impulses):
@@ -173,7 +173,7 @@ def test_plan_screen_shifts_a_burn_that_would_create_a_conjunction(tmp_path):
     # a harmless plan (the other satellite) comes back unchanged
     other = Plan(impulses=ImpulseTable.from_rows([{"sat_id": f.ids[1], "t_ns": int(t_b * NS), "dv_t_mps": 0.01,
                                                    "kind": "keeping", "policy": "test"}]))
-    assert sim.plan_screen(other, sim.view(nav_noise=False), sim) is other
+    assert sim.plan_screen(other, sim.context) is other
 
 
 @pytest.mark.slow

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from policies.formation.policy import FormationPolicy, gauss_roe_matrix
+from policies.formation import FormationPolicy, gauss_roe_matrix
 from sim.core.constants import DAY_S, DEFAULT_EARTH, EarthModel
 from sim.core.errors import ConfigError, ScenarioError
 from sim.engine.manoeuvres import apply_impulse

@@ -33,15 +33,13 @@ from policies.plane_rotation.time import LinearTime, MeanElementTime
 from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS, G0_MPS2, EarthModel
 from sim.kernels.elements import cartesian_to_keplerian, nonsingular_to_cartesian
 from sim.propagation.fleet import ConstantThrust, ForceModel, propagate_states
+from tests.tolerances import ONE_KM
 
 MU = EARTH_MU_M3PS2
 R0 = EARTH_RE_M + 300e3
 EPS1 = M.EPS_PER_J2 * EARTH_J2 * (EARTH_RE_M / R0) ** 2
 ONE_MPS = 1.0
-ONE_MM_PS = 1e-3
 ONE_GRAM = 1e-3
-ONE_KM = 1e3
-NANO_RAD = 1e-9
 
 
 def circular_state(i_deg: float, raan_deg: float = 0.0, u_deg: float = 0.0, r_m: float = R0) -> np.ndarray:

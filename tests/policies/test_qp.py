@@ -15,13 +15,13 @@ from scipy.optimize import linprog
 from policies.qp import L1ImpulsePlanner, QPProblem, QPSettings, candidate_slots
 from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
 from sim.kernels import linear as L
+from tests.tolerances import ONE_MM
+from tests.tolerances import ONE_UM_PER_S as ONE_UMPS
 
 MU = EARTH_MU_M3PS2
 R0 = EARTH_RE_M + 500e3
 LAM = np.sqrt(MU / R0) / R0
 PERIOD = 2 * np.pi / LAM
-ONE_MM = 1e-3
-ONE_UMPS = 1e-6
 #: Relative agreement of the OSQP L1 plan with the HiGHS optimum (the regulariser costs <= 0.6 %).
 L1_REL_TOL = 1e-2
 

@@ -1,6 +1,6 @@
 """Relative keeping with the whole common mode (issue 14): reference, group raises, band, ``common_mode = "none"``.
 
-Analytic checks of the kernels of :mod:`policies.keeping.relative`,
+Analytic checks of the kernels of :mod:`policies.keeping.relative` and :mod:`policies.keeping.common_mode`,
 then short runs of a 12-satellite Walker shell on the
 mean path (``fidelity = "mean"``):
 
@@ -27,22 +27,20 @@ import pandas as pd
 import pytest
 
 from policies.base import PolicyContext, make_policy, validate_policy_table
-from policies.keeping.relative import (
+from policies.keeping import (
     common_mode_deviation,
     hohmann_pair_dv_mps,
     raise_spacing_offset_m,
 )
 from sim.core.constants import EarthModel
 from sim.core.errors import ConfigError
+from tests.tolerances import ONE_MM, THREE_PERCENT
 
 MU = 3.986004418e14
 EARTH = EarthModel()
 A_M = EARTH.re_m + 550e3
 I_RAD = np.deg2rad(53.0)
 FIVE_PERCENT = 0.05
-THREE_PERCENT = 0.03
-ONE_MM = 1e-3
-ONE_MM_PER_S = 1e-3
 
 SHELL = """
 [scenario]
@@ -153,9 +151,9 @@ def test_reference_carries_a_common_bias_so_it_drifts_with_the_shell():
     against the policy's reference the J2 rate differences vanish, against the nominal slots the node's is
     ``d raan_dot / d i * di = -raan_dot tan i di`` ~ 4e-10 rad/s (and the phase's a similar amount).
     """
-    from policies.keeping.absolute import reference_mean
+    from policies.keeping import reference_mean
     from policies.keeping.model import j2_rate_differences
-    from sim.kernels.mean_elements import secular_rates
+    from sim.kernels.secular import secular_rates
 
     nominal = _walker()
     pol = make_policy("relative", {}, _context(nominal))
@@ -166,7 +164,7 @@ def test_reference_carries_a_common_bias_so_it_drifts_with_the_shell():
     mean[:, 4] += 0.01       # the common node drift the bias caused since the epoch
     mean[:, 5] += 0.3        # and the common phase drift
     view = _view(nominal, mean, t_s)
-    ref = pol.references(view)
+    ref = pol.reference.mean(view)
     np.testing.assert_allclose(ref[:, 3], nominal[:, 3] + di, rtol=0, atol=1e-15)
     np.testing.assert_allclose(ref[:, 0], A_M + da, rtol=0, atol=ONE_MM)
     d_udot, d_raandot = j2_rate_differences(mean, ref, EARTH)
@@ -363,7 +361,7 @@ def test_band_cycles_measure_the_rate_between_raises():
     """Three raises of two satellites 100 and 110 days apart: two cycles, their Δv per satellite and the rate."""
     import pandas as pd
 
-    from policies.keeping.relative import band_cycles
+    from policies.keeping import band_cycles
     from sim.core.constants import JULIAN_YEAR_S
 
     day = 86_400 * 10**9
@@ -381,3 +379,35 @@ def test_band_cycles_measure_the_rate_between_raises():
     assert out["dv_per_sat_per_year_over_band_cycles_mps"] == pytest.approx(16.1 / (210 * 86400 / JULIAN_YEAR_S))
     one_raise = band_cycles(pd.DataFrame(rows[:4]), ["A", "B"], 300 * 86400.0)
     assert one_raise["dv_per_sat_per_year_over_band_cycles_mps"] is None
+
+
+def test_relative_reference_is_the_common_mode():
+    """Moving every satellite by the same phase and a does not change the relative deviations."""
+    from policies.base import PolicyContext
+    from sim.core.constants import EarthModel
+    from sim.engine.fleet import Fleet, make_view
+
+    earth = EarthModel()
+    n = 6
+    nominal = np.array([[earth.re_m + 550e3, 0, 0, np.deg2rad(53), 0.3 * (k // 3), 2 * np.pi * k / 3]
+                        for k in range(n)])
+    ctx = PolicyContext(earth=earth, epoch=np.datetime64("2026-01-01", "ns"), check_interval_s=86400.0, seed=0,
+                        ids=tuple(f"S{k}" for k in range(n)), group=np.zeros(n), slot=np.arange(n),
+                        nominal_mean=nominal)
+    pol = make_policy("relative", {}, ctx)
+    fleet = Fleet(ids=ctx.ids, state_eci=np.zeros((n, 6)) + 1.0, mass_kg=np.full(n, 100.0),
+                  dry_mass_kg=np.full(n, 90.0), cd_area_m2=np.ones(n), isp_s=np.full(n, 200.0),
+                  thrust_n=np.full(n, np.nan), group=np.zeros(n), slot=np.arange(n), nominal_mean=nominal)
+    from policies.keeping import reference_mean
+
+    t_s = 1000.0
+    moved = reference_mean(nominal, t_s, earth)
+    moved[:, 0] -= 800.0          # common decay
+    moved[:, 5] += 0.01           # common phase drift
+    moved[2, 5] += 1e-4           # one satellite ahead by 1e-4 rad
+    view = make_view(fleet, int(t_s * 1e9), ctx.epoch, earth, fleet.state_eci, moved, moved)
+    dev = pol.tracked(view)["along_track_dev_m"]
+    a_common = moved[0, 0]
+    expected = np.full(n, -a_common * 1e-4 / n)  # everybody is behind the new mean phase by 1e-4/n
+    expected[2] += a_common * 1e-4
+    np.testing.assert_allclose(dev, expected, atol=1e-3)

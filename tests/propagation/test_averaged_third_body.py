@@ -30,15 +30,12 @@ from sim.kernels.elements import (
     nonsingular_to_cartesian,
     true_to_mean_latitude,
 )
-from sim.kernels.mean_elements import (
-    cartesian_to_mean,
-    mean_to_cartesian,
-    mean_to_true_latitude_elements,
-    secular_rates,
-)
+from sim.kernels.mean_elements import cartesian_to_mean, mean_to_cartesian, mean_to_true_latitude_elements
+from sim.kernels.secular import secular_rates
 from sim.propagation.averaged_srp import srp_a_offset_m, srp_rates
 from sim.propagation.averaged_third_body import third_body_rates, tidal_a_offset_m
 from sim.propagation.mean import propagate_mean
+from tests.tolerances import ONE_PERCENT
 
 EARTH = EarthModel()
 KEPLER = replace(EARTH, j2=0.0)
@@ -58,7 +55,6 @@ TIDE_E_REL = 1e-2
 #: closed form holds the node's hour angle fixed; the real one moves with the equation of time and with the
 #: J2 node rate as i drifts (measured 1.4 % at 6 h / 18 h, <= 0.5 % elsewhere).
 SSO_DRIFT_OF_PEAK = 0.03
-ONE_PERCENT = 0.01
 #: SRP rates against a 16,384-node brute-force average, as a fraction of f / (n a) (measured 4e-5).
 SRP_QUADRATURE_OF_SCALE = 2e-4
 #: The osculating-minus-mean a of the tide and of SRP against energy/work along an integrated orbit.

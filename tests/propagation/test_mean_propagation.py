@@ -12,8 +12,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.special import iv
 
@@ -21,16 +19,17 @@ from sim.core.constants import DAY_S, JULIAN_YEAR_S, EarthModel
 from sim.forces.atmosphere import ExponentialAtmosphere, ValladoAtmosphere
 from sim.forces.gravity import acceleration_eci_mps2
 from sim.kernels.elements import keplerian_to_cartesian, mean_to_true_latitude
-from sim.kernels.mean_elements import cartesian_to_mean, mean_to_cartesian, secular_rates, short_period_terms
+from sim.kernels.mean_elements import cartesian_to_mean, mean_to_cartesian, short_period_terms
+from sim.kernels.secular import secular_rates
 from sim.propagation.mean import (
     STATUS_DECAYED,
     STATUS_NONFINITE,
     STATUS_OK,
-    _j2_secular,
     drag_rates,
     mean_rates,
     propagate_mean,
 )
+from tests.tolerances import ONE_MM
 
 EARTH = EarthModel()
 RE = EARTH.re_m
@@ -40,7 +39,6 @@ W_E = EARTH.rotation_radps
 #: Vallado table 8-4 band used by the brief: rho0 at 700 km, scale height 88.667 km.
 ATM = ExponentialAtmosphere(3.614e-13, 700e3, 88667.0)
 B_M2PKG = 0.022
-ONE_MM = 1e-3
 #: Integration error of RK4 on the secular rates over 10 days (angles), rad.
 RK4_ANGLE_TOL_RAD = 1e-9
 #: Decay rate against King-Hele's circular formula (brief: 2 %); the model differs by ~0.6 % through
@@ -257,19 +255,6 @@ def test_misuse_raises_with_field(kwargs, field):
 # --- the fast paths against references -------------------------------------------------------------
 
 
-@settings(max_examples=60, deadline=None)
-@given(alt_m=st.floats(200e3, 2000e3), e=st.floats(0.0, 0.09), inc_deg=st.floats(0.0, 180.0),
-       argp=st.floats(0.0, 2 * np.pi))
-def test_private_j2_rates_equal_library_secular_rates(alt_m, e, inc_deg, argp):
-    m = np.array([[RE + alt_m, e * np.cos(argp), e * np.sin(argp), np.radians(inc_deg), 0.3, 1.0]])
-    lib = secular_rates(m, EARTH)[0]
-    w, raan_dot, alpha_dot = (x[0] for x in _j2_secular(m[:, 0], np.array([e * e]), m[:, 3], EARTH))
-    scale = abs(lib[5])
-    assert raan_dot == pytest.approx(lib[4], rel=1e-13, abs=1e-15 * scale)
-    assert alpha_dot == pytest.approx(lib[5], rel=1e-13)
-    np.testing.assert_allclose([-w * m[0, 2], w * m[0, 1]], lib[1:3], rtol=1e-13, atol=1e-15 * scale * e)
-
-
 def _gauss_on_orbit(osc, earth, b, atm):
     """Gauss drag rates (a, ex, ey, i, raan) on osculating (a, ex, ey, i, raan, alpha) rows, directly."""
     a, ex, ey, inc = osc[:, 0], osc[:, 1], osc[:, 2], osc[:, 3]
@@ -413,7 +398,7 @@ class _DailyExponential:
 
     def local_fit(self, h_lo_m, h_hi_m, t_s=0.0):
         fit = self.base.local_fit(h_lo_m, h_hi_m)
-        return replace(fit, c0=fit.c0 + np.log(self._scale(t_s)), t_valid_until_s=(np.floor(t_s / DAY_S) + 1) * DAY_S)
+        return replace(fit, c0=fit.c0 + np.log(self._scale(t_s)), valid_until_s=(np.floor(t_s / DAY_S) + 1) * DAY_S)
 
 
 def test_time_dependent_density_refits_at_stage_times_with_daily_default_steps():

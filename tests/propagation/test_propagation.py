@@ -13,9 +13,8 @@ from sim.kernels.elements import keplerian_to_cartesian
 from sim.propagation.dynamics import Dynamics
 from sim.propagation.fleet import ConstantThrust, ForceModel, finite_burn_dv_mps, propagate_states
 from sim.propagation.numerical import STATUS_NONFINITE, default_tolerance, propagate_fleet
+from tests.tolerances import ONE_M, ONE_MM
 
-ONE_MM = 1e-3
-ONE_M = 1.0
 DAY_S = 86400.0
 EARTH = EarthModel()
 #: Vallado table 8-4 bands used as "strong" and nominal exponential atmospheres.

@@ -21,10 +21,8 @@ from sim.jobs.demo import bundled_scenario
 from sim.record import accounting as acc
 from sim.record.parquet import read_table
 from sim.record.summary import orbit_change
+from tests.tolerances import ONE_PERCENT, THREE_PERCENT, TWO_PERCENT
 
-ONE_PERCENT = 0.01
-TWO_PERCENT = 0.02
-THREE_PERCENT = 0.03
 TENTH_PERCENT = 1e-3
 MU = 3.986004418e14
 RE_M = 6378137.0

@@ -22,9 +22,10 @@ from hypothesis import strategies as st
 
 from sim.core.constants import DEFAULT_EARTH, EARTH_FLATTENING, EARTH_MU_M3PS2, EARTH_RE_M
 from sim.record.rerun import RecordingMeta, RerunRecorder, plane_rgba, read_rrd, write_rrd
-from sim.record.rerun.colours import INACTIVE_RGBA, _plane_angles_deg
+from sim.record.rerun.colours import INACTIVE_RGBA, plane_angles_deg
 from sim.record.rerun.dense import BYTES_PER_POINT_BUDGET, _move, dense_plan, dense_track
 from sim.record.rerun.read import _split_path
+from tests.tolerances import ONE_M
 
 #: Rerun stores positions as float32: one unit in the last place, relative.
 FLOAT32_RTOL = 2.0**-23
@@ -36,7 +37,6 @@ EPOCH = "2026-01-01T00:00:00Z"
 #: Sample step of the synthetic tables: 10 min, so that the 60 s dense track has 9 points between samples.
 STEP_NS = 600 * 1_000_000_000
 DENSE_NS = 60 * 1_000_000_000
-ONE_M = 1.0
 
 
 def _circular_states(raan_rad, inc_rad, u_rad, a_m):
@@ -142,7 +142,7 @@ def test_dense_track_reproduces_j2_secular_motion():
     r0, v0 = _circular_states(0.3, 1.2, 0.0, EARTH_RE_M + 550e3)
     kep0 = cartesian_to_keplerian(np.concatenate([r0, v0])[None], EARTH_MU_M3PS2)
     kep0[0, 1] = 1e-3                                                  # a little eccentricity
-    from sim.kernels.roe import j2_secular_rates_radps
+    from sim.kernels.secular import j2_secular_rates_radps
 
     rates = np.stack(j2_secular_rates_radps(kep0[:, 0], kep0[:, 1], kep0[:, 2], DEFAULT_EARTH), axis=1)
     t_s = np.arange(0, 6 * 3600 + 1, 60.0)
@@ -440,7 +440,7 @@ def test_plane_angles_match_the_elements(shape):
     raan = rng.uniform(0, 2 * np.pi, shape[:-1] or (1,))
     inc = rng.uniform(0.1, 3.0, raan.shape)
     r, v = _circular_states(raan, inc, rng.uniform(0, 2 * np.pi, raan.shape), 7e6)
-    got_raan, got_inc = _plane_angles_deg(r.reshape(-1, 3), v.reshape(-1, 3))
+    got_raan, got_inc = plane_angles_deg(r.reshape(-1, 3), v.reshape(-1, 3))
     np.testing.assert_allclose(got_inc, np.degrees(inc), atol=ONE_MICRODEG)
     d = (got_raan - np.degrees(raan) + 180.0) % 360.0 - 180.0
     np.testing.assert_allclose(d, 0.0, atol=ONE_MICRODEG)

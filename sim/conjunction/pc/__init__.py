@@ -31,7 +31,11 @@ Modules: encounter frame ``sim.conjunction.pc.encounter``;
 status flags, principal axes and clipping ``sim.conjunction.pc.plane``;
 estimators ``sim.conjunction.pc.foster``, ``sim.conjunction.pc.chan``, ``sim.conjunction.pc.monte_carlo``;
 from states ``sim.conjunction.pc.estimate``;
-the ``keepsim pc`` case file ``sim.conjunction.pc.case``. This module re-exports their public names.
+the ``keepsim pc`` case file ``sim.conjunction.pc.case`` and CCSDS CDM input ``sim.conjunction.pc.cdm``.
+
+Import from here (``from sim.conjunction.pc import probability_of_collision``), never from those modules: this
+face is the family's only entry (``tests/test_architecture.py``). To change how Pc is computed, change the
+estimator module; :func:`probability_of_collision` is what screening (:mod:`sim.conjunction.assess`) calls.
 """
 
 from __future__ import annotations

@@ -7,11 +7,12 @@ import json
 import numpy as np
 
 from sim.conjunction.pc.encounter import cov_rtn_to_eci
-from sim.conjunction.pc.estimate import _METHODS, probability_of_collision
+from sim.conjunction.pc.estimate import METHODS, probability_of_collision
 from sim.conjunction.pc.monte_carlo import McResult
 from sim.conjunction.pc.plane import PcStatus
 from sim.core.errors import KeepsimError
-from sim.io.text import TextFileError, read_utf8
+from sim.io.schema.types import REQUIRED, Field, Section, unit_of
+from sim.io.text import ReadMessages, read_document
 
 __all__ = ["PcInputError", "SYMMETRY_RTOL", "pc_from_case_file"]
 
@@ -20,9 +21,30 @@ class PcInputError(KeepsimError, ValueError):
     """A bad conjunction case file: one line, ``"<file>: <field>: <what is wrong>"``."""
 
 
-_CASE_REQUIRED = ("r1_m", "v1_mps", "cov1_m2", "r2_m", "v2_mps", "cov2_m2", "hbr_m")
-_CASE_OPTIONAL = ("method", "cov_frame", "n_samples", "seed", "comment", "description", "id")
-_CASE_UNITS = {"r1_m": "m", "r2_m": "m", "v1_mps": "m/s", "v2_mps": "m/s", "cov1_m2": "m^2", "cov2_m2": "m^2"}
+F = Field
+#: The fields of a case file (units from the key names; the covariances in the frame ``cov_frame`` names).
+CASE = Section("", "One conjunction: the two objects' states and covariances, the hard-body radius, the method.", (
+    F("r1_m", "floats", "Position of object 1 (inertial).", REQUIRED, length=3),
+    F("v1_mps", "floats", "Velocity of object 1.", REQUIRED, length=3),
+    F("cov1_m2", "floats", "Covariance of object 1, 3x3 (position) or 6x6 (state).", REQUIRED),
+    F("r2_m", "floats", "Position of object 2.", REQUIRED, length=3),
+    F("v2_mps", "floats", "Velocity of object 2.", REQUIRED, length=3),
+    F("cov2_m2", "floats", "Covariance of object 2.", REQUIRED),
+    F("hbr_m", "float", "Combined hard-body radius.", REQUIRED, ge=0),
+    F("method", "str", "Pc method.", "foster", choices=tuple(METHODS)),
+    F("cov_frame", "str", "Frame of the covariances: inertial, or each object's own RTN frame.", "eci",
+      choices=("eci", "rtn")),
+    F("n_samples", "int", "Monte Carlo trials.", 1_000_000, ge=1, le=10**9),
+    F("seed", "int", "Monte Carlo seed.", 0, ge=0, le=2**63 - 1),
+    F("comment", "str", "Free text."),
+    F("description", "str", "Free text."),
+    F("id", "str", "Free text."),
+))
+_CASE_REQUIRED = tuple(f.key for f in CASE.fields if f.default is REQUIRED)
+_CASE_OPTIONAL = tuple(f.key for f in CASE.fields if f.default is not REQUIRED)
+_READ_MESSAGES = ReadMessages(read="{source}: cannot read the case file ({reason})",
+                              encoding="{source}: not valid JSON (not UTF-8 text at line {line} column {column})",
+                              syntax="{source}: not valid JSON ({reason} at line {line} column {column})")
 #: Relative asymmetry tolerated in an input covariance before it is rejected (then symmetrised).
 SYMMETRY_RTOL = 1e-8
 
@@ -30,18 +52,18 @@ SYMMETRY_RTOL = 1e-8
 def _case_array(src, data, key):
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (list, int, float)):
-        raise PcInputError(f"{src}: {key}: expected numbers ({_CASE_UNITS[key]}), got {type(value).__name__}")
+        raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {type(value).__name__}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise PcInputError(f"{src}: {key}: expected numbers ({_CASE_UNITS[key]}), got {value!r}") from None
+        raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {value!r}") from None
     if any(isinstance(x, bool) for x in np.array(value, dtype=object).ravel()):
         raise PcInputError(f"{src}: {key}: expected numbers, got a boolean")
     if key.startswith("cov"):
         if arr.shape not in ((3, 3), (6, 6)):
             raise PcInputError(f"{src}: {key}: expected a 3x3 or 6x6 matrix (m^2), got shape {arr.shape}")
     elif arr.shape != (3,):
-        raise PcInputError(f"{src}: {key}: expected 3 numbers ({_CASE_UNITS[key]}), got shape {arr.shape}")
+        raise PcInputError(f"{src}: {key}: expected 3 numbers ({unit_of(key).label}), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise PcInputError(f"{src}: {key}: expected finite numbers, got {value!r}")
     if key.startswith("cov"):
@@ -80,17 +102,7 @@ def pc_from_case_file(path) -> dict:
     ``hits`` and ``trials``. Raises :class:`PcInputError` (a ``ValueError``), ``"FILE: FIELD: ..."``.
     """
     src = str(path)
-
-    try:
-        text = read_utf8(path)
-    except TextFileError as exc:
-        if exc.line is None:
-            raise PcInputError(f"{src}: cannot read the case file ({exc.reason})") from None
-        raise PcInputError(f"{src}: not valid JSON (not UTF-8 text at line {exc.line} column {exc.column})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PcInputError(f"{src}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+    data = read_document(path, json.loads, src, _READ_MESSAGES, PcInputError)
     if not isinstance(data, dict):
         raise PcInputError(f"{src}: expected a JSON object with fields {', '.join(_CASE_REQUIRED)}")
     for key in _CASE_REQUIRED:
@@ -103,16 +115,16 @@ def pc_from_case_file(path) -> dict:
     hbr = data["hbr_m"]
     if isinstance(hbr, bool) or not isinstance(hbr, (int, float)) or not _finite_number(hbr) or hbr < 0:
         raise PcInputError(f"{src}: hbr_m: expected a finite hard-body radius >= 0 m, got {hbr!r}")
-    method = data.get("method", "foster")
-    if method not in _METHODS:
-        raise PcInputError(f"{src}: method: expected one of {', '.join(_METHODS)}, got {method!r}")
-    frame = data.get("cov_frame", "eci")
-    if frame not in ("eci", "rtn"):
+    method, frame, n_samples, seed = (data.get(k, CASE.field_for(k).default) for k in ("method", "cov_frame",
+                                                                                         "n_samples", "seed"))
+    if method not in CASE.field_for("method").choices:
+        raise PcInputError(f"{src}: method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if frame not in CASE.field_for("cov_frame").choices:
         raise PcInputError(f"{src}: cov_frame: expected 'eci' or 'rtn', got {frame!r}")
-    n_samples, seed = data.get("n_samples", 1_000_000), data.get("seed", 0)
-    for key, val, lo, hi in (("n_samples", n_samples, 1, 10**9), ("seed", seed, 0, 2**63 - 1)):
-        if isinstance(val, bool) or not isinstance(val, int) or not lo <= val <= hi:
-            raise PcInputError(f"{src}: {key}: expected an integer in [{lo}, {hi}], got {val!r}")
+    for key, val in (("n_samples", n_samples), ("seed", seed)):
+        f = CASE.field_for(key)
+        if isinstance(val, bool) or not isinstance(val, int) or not f.ge <= val <= f.le:
+            raise PcInputError(f"{src}: {key}: expected an integer in [{f.ge}, {f.le}], got {val!r}")
     if frame == "rtn":
         for i in ("1", "2"):
             if np.linalg.norm(np.cross(arr["r" + i + "_m"], arr["v" + i + "_mps"])) == 0:

@@ -26,7 +26,7 @@ class PcResult:
         return self.estimate.pc
 
 
-_METHODS = ("foster", "chan", "montecarlo")
+METHODS = ("foster", "chan", "montecarlo")
 
 
 def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m, *, method: str = "foster",
@@ -36,8 +36,8 @@ def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m
 
     ``method`` is ``"foster"`` (default), ``"chan"`` or ``"montecarlo"`` (one conjunction only).
     """
-    if method not in _METHODS:
-        raise ValueError(f"method: expected one of {', '.join(_METHODS)}, got {method!r}")
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     plane = encounter_plane(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, miss=miss)
     if method == "montecarlo":
         if plane.miss_xz_m.ndim != 1:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from sim.conjunction.pc.plane import PcStatus, _plane_inputs
+from sim.conjunction.pc.plane import PcStatus, plane_inputs
 
 __all__ = ["McResult", "pc_monte_carlo_2d"]
 
@@ -41,7 +41,7 @@ def pc_monte_carlo_2d(miss_xz_m, cov_xz_m2, hbr_m, *, n_samples: int = 1_000_000
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(0 if rng is None else rng)
     m = np.asarray(miss_xz_m, dtype=float).reshape(2)
-    _, p1, p2, s1, s2, r, status, bad = _plane_inputs(m, np.asarray(cov_xz_m2, dtype=float).reshape(2, 2),
+    _, p1, p2, s1, s2, r, status, bad = plane_inputs(m, np.asarray(cov_xz_m2, dtype=float).reshape(2, 2),
                                                       float(hbr_m), None)
     n = int(n_samples)
     if status[0] & PcStatus.INVALID_COVARIANCE:

@@ -82,7 +82,7 @@ def _principal(miss_xz_m, cov_xz_m2, hbr_m):
     return p1, p2, s1, s2, r, status, bad
 
 
-def _finish(p_log, status, s1, s2, r, shape):
+def finish(p_log, status, s1, s2, r, shape):
     p_log = np.where(r == 0, -np.inf, p_log)
     undefined = (status & (PcStatus.INVALID_COVARIANCE | PcStatus.ZERO_RELATIVE_VELOCITY)) != 0
     p_log = np.where(undefined, np.nan, np.minimum(p_log, 0.0))
@@ -90,7 +90,7 @@ def _finish(p_log, status, s1, s2, r, shape):
     return Pc2D(*(np.asarray(q).reshape(shape) for q in out))
 
 
-def _plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps):
+def plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps):
     m = np.asarray(miss_xz_m, dtype=float)
     if m.shape[-1:] != (2,) or np.asarray(cov_xz_m2).shape[-2:] != (2, 2):
         raise ValueError(f"miss_xz_m/cov_xz_m2: expected (..., 2) and (..., 2, 2), got {m.shape} "

@@ -8,9 +8,10 @@ from sim.forces.atmosphere.base import Atmosphere, LocalFit, fit_log_density
 from sim.forces.atmosphere.exponential import ExponentialAtmosphere
 
 __all__ = ["Atmosphere", "LocalFit", "fit_log_density", "ExponentialAtmosphere", "NrlmsisAtmosphere",
-           "ValladoAtmosphere", "make_atmosphere"]
+           "ValladoAtmosphere", "atmosphere_from_settings", "make_atmosphere"]
 
 _LAZY = {"NrlmsisAtmosphere": "sim.forces.atmosphere.nrlmsis", "ValladoAtmosphere": "sim.forces.atmosphere.vallado",
+         "atmosphere_from_settings": "sim.forces.atmosphere.factory",
          "make_atmosphere": "sim.forces.atmosphere.factory"}
 
 

@@ -25,7 +25,7 @@ import numpy as np
 class LocalFit:
     """Per-satellite fit ``ln rho = c0 + c1 (h - h_ref_m) + c2 (h - h_ref_m)^2`` (arrays of shape (n,)).
 
-    ``valid_lo_m``/``valid_hi_m`` is the altitude range the fit was made for; ``t_valid_until_s`` the
+    ``valid_lo_m``/``valid_hi_m`` is the altitude range the fit was made for; ``valid_until_s`` the
     time (seconds since the scenario epoch) after which the model inputs change and it must be redone.
     """
 
@@ -35,7 +35,7 @@ class LocalFit:
     c2_per_m2: np.ndarray
     valid_lo_m: np.ndarray
     valid_hi_m: np.ndarray
-    t_valid_until_s: float = np.inf
+    valid_until_s: float = np.inf
 
     def density_kgpm3(self, altitude_m: np.ndarray) -> np.ndarray:
         """Evaluate the fit at altitudes of shape (n,) or (n, k)."""
@@ -66,7 +66,7 @@ class Atmosphere(Protocol):
 
 
 def fit_log_density(density_fn, h_lo_m, h_hi_m, n_nodes: int = 9, min_span_m: float = 2000.0,
-                    t_valid_until_s: float = np.inf) -> LocalFit:
+                    valid_until_s: float = np.inf) -> LocalFit:
     """Least-squares quadratic fit of ln(density_fn(h)) on Chebyshev nodes of each [h_lo, h_hi].
 
     ``density_fn`` maps an (n, n_nodes) array of altitudes to densities. Spans narrower than
@@ -86,4 +86,4 @@ def fit_log_density(density_fn, h_lo_m, h_hi_m, n_nodes: int = 9, min_span_m: fl
     coef, *_ = np.linalg.lstsq(design, y.T, rcond=None)
     b0, b1, b2 = coef
     return LocalFit(h_ref_m=mid, c0=b0, c1_per_m=b1 / half, c2_per_m2=b2 / half**2,
-                    valid_lo_m=lo, valid_hi_m=hi, t_valid_until_s=t_valid_until_s)
+                    valid_lo_m=lo, valid_hi_m=hi, valid_until_s=valid_until_s)

@@ -1,4 +1,8 @@
-"""Build an atmosphere model (and its solar-activity source) from a plain dict (scenario / JSON input).
+"""Build an atmosphere model (and its solar-activity source): from a validated scenario, or from a plain dict.
+
+A scenario's ``[force_model]`` is validated once, at load (:mod:`sim.io.schema.fields`); its record goes to
+:func:`atmosphere_from_settings` as it is. A plain dict (the ``keepsim propagate`` JSON input) is validated here,
+by :func:`make_atmosphere`.
 
 Accepted specs (keys carry their unit; every key not listed is an error)::
 
@@ -36,6 +40,7 @@ from __future__ import annotations
 import math
 import numbers
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -222,3 +227,45 @@ def make_atmosphere(spec: dict, epoch: np.datetime64, source_name: str = DEFAULT
     return NrlmsisAtmosphere(epoch, source, band_inclination_rad=band, refresh_s=refresh,
                              ut_samples=s.integer("ut_samples", 1, 1), version=version,
                              f107_previous_day=s.boolean("f107_previous_day", True))
+
+
+class AtmosphereSettings(Protocol):
+    """The density-model keys of a validated scenario ``[force_model]`` (SI; the unused ones are None).
+
+    The scenario loader's ``ForceModelSpec`` record is one: its values were checked against
+    :data:`sim.io.schema.fields.FORCE_MODEL` at load, and solar-activity table paths resolved.
+    """
+
+    atmosphere: str
+    rho0_kgpm3: float | None
+    h0_m: float | None
+    scale_height_m: float | None
+    solar_activity: str | None
+    f107_sfu: float | None
+    f107a_sfu: float | None
+    ap: float | None
+    solar_activity_file: str | None
+    f107_min_sfu: float | None
+    f107_max_sfu: float | None
+    cycle_min_epoch_utc: str | None
+    cycle_period_s: float | None
+
+
+def atmosphere_from_settings(fm: AtmosphereSettings, epoch: np.datetime64) -> Atmosphere:
+    """The atmosphere of a validated scenario ``[force_model]``, built without validating it again.
+
+    The NRLMSIS options beyond the scenario keys take :func:`make_atmosphere`'s defaults (global mean, refresh
+    every 10800 s, one UT sample, version 2.1, the previous day's F10.7).
+    """
+    if fm.atmosphere == "exponential":
+        return ExponentialAtmosphere(rho0_kgpm3=fm.rho0_kgpm3, h0_m=fm.h0_m, scale_height_m=fm.scale_height_m)
+    if fm.atmosphere == "vallado":
+        return ValladoAtmosphere()
+    if fm.solar_activity == "constant":
+        source = ConstantSolarActivity(fm.f107_sfu, fm.f107a_sfu, fm.ap)
+    elif fm.solar_activity == "table":
+        source = TableSolarActivity.from_csv(Path(fm.solar_activity_file), epoch, "auto")
+    else:
+        source = SolarCycleActivity(epoch, fm.f107_min_sfu, fm.f107_max_sfu, fm.cycle_period_s,
+                                    parse_epoch_utc(fm.cycle_min_epoch_utc), fm.ap, fm.ap)
+    return NrlmsisAtmosphere(epoch, source)

@@ -22,7 +22,7 @@ for thousands of satellites at once, so the 3-D model is reduced to a 1-D profil
    The profile stores ln<rho> on the grid; ``density_kgpm3`` interpolates it with a cubic
    spline (linear in ln(rho) outside the grid) and ``local_fit`` is the shared quadratic fit
    (:func:`sim.forces.atmosphere.base.fit_log_density`) on that spline, valid until the end of
-   the interval (``LocalFit.t_valid_until_s``).
+   the interval (``LocalFit.valid_until_s``).
 
 Accuracy (measured with pymsis 0.13, NRLMSIS 2.1, on 1 Mar, 21 Jun, 23 Sep and 21 Dec 2026,
 F10.7 = 70/150/250 sfu, every 90 min of the day; ``tests/forces/test_atmosphere.py`` checks 2 %):
@@ -182,7 +182,7 @@ class NrlmsisAtmosphere:
     >>> from sim.forces.solar_activity import ConstantSolarActivity
     >>> atm = NrlmsisAtmosphere(np.datetime64("2026-01-01T00:00:00"), ConstantSolarActivity(150, 150, 15))
     >>> fit = atm.local_fit(np.array([540e3]), np.array([560e3]), t_s=0.0)
-    >>> fit.t_valid_until_s
+    >>> fit.valid_until_s
     10800.0
     """
 
@@ -288,8 +288,8 @@ class NrlmsisAtmosphere:
     def local_fit(self, h_lo_m, h_hi_m, t_s: float = 0.0) -> LocalFit:
         """Quadratic ln(rho) fit over ``[h_lo_m, h_hi_m]`` ((n,) m) on the profile of ``t_s``.
 
-        ``t_valid_until_s`` is the end of the refresh interval (or the next input change).
+        ``valid_until_s`` is the end of the refresh interval (or the next input change).
         """
         prof = self.profile(t_s)
         return fit_log_density(prof.density_kgpm3, h_lo_m, h_hi_m, n_nodes=self.n_nodes,
-                               t_valid_until_s=float(prof.t_end_s))
+                               valid_until_s=float(prof.t_end_s))

@@ -120,6 +120,6 @@ class ValladoAtmosphere:
     def local_fit(self, h_lo_m, h_hi_m, t_s: float = 0.0) -> LocalFit:
         """Quadratic fit of ln(rho) over ``[h_lo_m, h_hi_m]`` per satellite ((n,) arrays, m).
 
-        Valid for all time (``t_valid_until_s = inf``): the model is static.
+        Valid for all time (``valid_until_s = inf``): the model is static.
         """
         return fit_log_density(piecewise_density_kgpm3, h_lo_m, h_hi_m, n_nodes=self.n_nodes)

@@ -12,23 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.io.ccsds.kvn import (
-    _BLOCK,
-    _STATE,
-    KM,
-    CcsdsFormatError,
-    Line,
-    _f,
-    _kv,
-    _lex,
-    _need,
-    _num,
-    _raw,
-    _read,
-    _time,
-    _write,
-    format_ccsds_time,
-)
+from sim.io.ccsds import kvn
+from sim.io.ccsds.kvn import KM, CcsdsFormatError, Line, format_ccsds_time
 
 __all__ = ["CDM_COV_KEYS", "Cdm", "CdmObject", "format_cdm", "parse_cdm", "read_cdm", "write_cdm"]
 
@@ -136,34 +121,39 @@ _CDM_OBJ_FIELDS = {"OBJECT_DESIGNATOR": "object_designator", "OBJECT_NAME": "obj
                    "MANEUVERABLE": "maneuverable", "REF_FRAME": "ref_frame"}
 
 
+def _note(src, ln: Line, got: dict, where: str) -> None:
+    """Note the line of keyword ``ln`` in ``got``; a data line, a block keyword or a repeat (``where``) is an error."""
+    if ln.key is None or ln.key in kvn.BLOCK:
+        raise CcsdsFormatError(src, ln.no, "", f"expected 'KEYWORD = value', got {ln.value or ln.key!r}")
+    if ln.key in got:
+        raise CcsdsFormatError(src, ln.no, ln.key, f"repeated{where} (first at line {got[ln.key]})")
+    got[ln.key] = ln.no
+
+
 def _cdm_object(src, lines: list[Line], label: str, strict: bool = True, warnings: list | None = None) -> CdmObject:
     got, meta, data, comments = {}, {}, {}, []
     state, cov = np.full(6, np.nan), np.full((6, 6), np.nan)
     cov_idx = {k: (i, j) for k, i, j in CDM_COV_KEYS}
-    state_idx = {k: (n, u) for n, (k, u) in enumerate(_STATE)}
+    state_idx = {k: (n, u) for n, (k, u) in enumerate(kvn.STATE)}
     for ln in lines[1:]:
         if ln.key == "COMMENT":
             comments.append(ln.value)
             continue
-        if ln.key is None or ln.key in _BLOCK:
-            raise CcsdsFormatError(src, ln.no, "", f"expected 'KEYWORD = value', got {ln.value or ln.key!r}")
-        if ln.key in got:
-            raise CcsdsFormatError(src, ln.no, ln.key, f"repeated in {label} (first at line {got[ln.key]})")
-        got[ln.key] = ln.no
+        _note(src, ln, got, f" in {label}")
         if ln.key in state_idx:
             n, unit = state_idx[ln.key]
-            state[n] = _num(src, ln, unit) * KM
+            state[n] = kvn.num(src, ln, unit) * KM
         elif ln.key in cov_idx:
             i, j = cov_idx[ln.key]
-            cov[i, j] = cov[j, i] = _num(src, ln, _cov_unit(i, j))
+            cov[i, j] = cov[j, i] = kvn.num(src, ln, _cov_unit(i, j))
         elif ln.key in _CDM_OBJ_FIELDS:
             meta[_CDM_OBJ_FIELDS[ln.key]] = ln.value
         elif ln.key in _CDM_META:
-            meta.setdefault("metadata", {})[ln.key] = _raw(ln)
+            meta.setdefault("metadata", {})[ln.key] = kvn.raw(ln)
         else:
             _unknown(src, ln, f"the {label} section", strict, warnings if warnings is not None else [])
-            data[ln.key] = _raw(ln)
-    _need(src, got, ("OBJECT_DESIGNATOR", "OBJECT_NAME", "REF_FRAME") + tuple(k for k, _ in _STATE)
+            data[ln.key] = kvn.raw(ln)
+    kvn.need(src, got, ("OBJECT_DESIGNATOR", "OBJECT_NAME", "REF_FRAME") + tuple(k for k, _ in kvn.STATE)
           + tuple(k for k, _, _ in CDM_COV_KEYS), f"the {label} section", lines[0].no)
     return CdmObject(r_m=state[:3], v_mps=state[3:], cov_rtn=cov, data=data, comments=tuple(comments), **meta)
 
@@ -175,7 +165,7 @@ def parse_cdm(text: str, source: str = "<cdm>", *, strict: bool = True) -> Cdm:
     verbatim and named in ``Cdm.warnings`` (one ``"file:line: KEYWORD: ..."`` line each).
     """
     warnings: list[str] = []
-    lines = _lex(text, source)
+    lines = kvn.lex(text, source)
     starts = [k for k, ln in enumerate(lines) if ln.key == "OBJECT"]
     if len(starts) != 2 or [lines[k].value for k in starts] != ["OBJECT1", "OBJECT2"]:
         raise CcsdsFormatError(source, lines[starts[0]].no if starts else 0, "OBJECT",
@@ -194,29 +184,25 @@ def parse_cdm(text: str, source: str = "<cdm>", *, strict: bool = True) -> Cdm:
             else:
                 comments.append(ln.value)
             continue
-        if ln.key is None or ln.key in _BLOCK:
-            raise CcsdsFormatError(source, ln.no, "", f"expected 'KEYWORD = value', got {ln.value or ln.key!r}")
-        if ln.key in got:
-            raise CcsdsFormatError(source, ln.no, ln.key, f"repeated (first at line {got[ln.key]})")
-        got[ln.key] = ln.no
+        _note(source, ln, got, "")
         k = ln.key
         if k == "CCSDS_CDM_VERS":
             kw["version"] = ln.value
         elif k in ("CREATION_DATE", "TCA"):
-            kw[k.lower()] = _time(source, ln)
+            kw[k.lower()] = kvn.epoch(source, ln)
         elif k in ("ORIGINATOR", "MESSAGE_ID", "MESSAGE_FOR", "COLLISION_PROBABILITY_METHOD"):
             kw[k.lower()] = ln.value
         elif k == "COLLISION_PROBABILITY":
-            kw["collision_probability"] = _num(source, ln)
+            kw["collision_probability"] = kvn.num(source, ln)
         elif k in ("MISS_DISTANCE", "RELATIVE_SPEED"):
-            kw[k.lower() + ("_m" if k == "MISS_DISTANCE" else "_mps")] = _num(source, ln, _CDM_REL_UNITS[k])
+            kw[k.lower() + ("_m" if k == "MISS_DISTANCE" else "_mps")] = kvn.num(source, ln, _CDM_REL_UNITS[k])
         elif k in _CDM_REL_UNITS:
             arr = rel_pos if "POSITION" in k else rel_vel
-            arr["RTN".index(k[-1])] = _num(source, ln, _CDM_REL_UNITS[k])
+            arr["RTN".index(k[-1])] = kvn.num(source, ln, _CDM_REL_UNITS[k])
         else:
             _unknown(source, ln, "the header and relative metadata", strict, warnings)
-            rel[k] = _raw(ln)
-    _need(source, got, ("CREATION_DATE", "ORIGINATOR", "MESSAGE_ID", "TCA", "MISS_DISTANCE"),
+            rel[k] = kvn.raw(ln)
+    kvn.need(source, got, ("CREATION_DATE", "ORIGINATOR", "MESSAGE_ID", "TCA", "MISS_DISTANCE"),
           "the header and relative metadata", head[0].no)
     if not np.isnan(rel_pos).all():
         kw["relative_position_rtn_m"] = rel_pos
@@ -229,50 +215,50 @@ def parse_cdm(text: str, source: str = "<cdm>", *, strict: bool = True) -> Cdm:
 
 def read_cdm(path, *, strict: bool = True) -> Cdm:
     """Read a KVN or XML CDM file (see :func:`parse_cdm`)."""
-    return parse_cdm(_read(path), str(path), strict=strict)
+    return parse_cdm(kvn.read(path), str(path), strict=strict)
 
 
 def _cdm_object_lines(label: str, o: CdmObject) -> list[str]:
     out = []
     for key in _CDM_META:  # the order of the CCSDS 508.0-B-1 object metadata
         if key == "OBJECT":
-            out.append(_kv(key, label))
+            out.append(kvn.kv(key, label))
         elif key in _CDM_OBJ_FIELDS:
-            out.append(_kv(key, getattr(o, _CDM_OBJ_FIELDS[key])))
+            out.append(kvn.kv(key, getattr(o, _CDM_OBJ_FIELDS[key])))
         elif key in o.metadata:
-            out.append(_kv(key, o.metadata[key]))
+            out.append(kvn.kv(key, o.metadata[key]))
     out += [f"COMMENT {c}" for c in o.comments]
     late = ("CDRG_", "CSRP_", "CTHR_")
-    out += [_kv(k, v) for k, v in o.data.items() if not k.startswith(late)]
+    out += [kvn.kv(k, v) for k, v in o.data.items() if not k.startswith(late)]
     sv = np.concatenate([o.r_m, o.v_mps]) / KM
-    out += [_kv(k, repr(float(x)), u) for (k, u), x in zip(_STATE, sv, strict=True)]
+    out += [kvn.kv(k, repr(float(x)), u) for (k, u), x in zip(kvn.STATE, sv, strict=True)]
     c = np.asarray(o.cov_rtn, dtype=float)
-    out += [_kv(k, _f(c[i, j]), _cov_unit(i, j)) for k, i, j in CDM_COV_KEYS]
-    out += [_kv(k, v) for k, v in o.data.items() if k.startswith(late)]
+    out += [kvn.kv(k, kvn.float_text(c[i, j]), _cov_unit(i, j)) for k, i, j in CDM_COV_KEYS]
+    out += [kvn.kv(k, v) for k, v in o.data.items() if k.startswith(late)]
     return out
 
 
 def format_cdm(cdm: Cdm) -> str:
     """KVN text of a :class:`Cdm` (km and km/s for the states; everything else SI as the standard says)."""
     created = cdm.creation_date if cdm.creation_date is not None else np.datetime64("now", "ns")
-    out = [_kv("CCSDS_CDM_VERS", cdm.version), _kv("CREATION_DATE", format_ccsds_time(created, 3)),
-           _kv("ORIGINATOR", cdm.originator)]
+    out = [kvn.kv("CCSDS_CDM_VERS", cdm.version), kvn.kv("CREATION_DATE", format_ccsds_time(created, 3)),
+           kvn.kv("ORIGINATOR", cdm.originator)]
     if cdm.message_for is not None:
-        out.append(_kv("MESSAGE_FOR", cdm.message_for))
-    out.append(_kv("MESSAGE_ID", cdm.message_id))
+        out.append(kvn.kv("MESSAGE_FOR", cdm.message_for))
+    out.append(kvn.kv("MESSAGE_ID", cdm.message_id))
     out += [f"COMMENT {c}" for c in cdm.comments]
-    out += [_kv("TCA", format_ccsds_time(cdm.tca, 6)), _kv("MISS_DISTANCE", f"{cdm.miss_distance_m:.6f}", "m")]
+    out += [kvn.kv("TCA", format_ccsds_time(cdm.tca, 6)), kvn.kv("MISS_DISTANCE", f"{cdm.miss_distance_m:.6f}", "m")]
     if cdm.relative_speed_mps is not None:
-        out.append(_kv("RELATIVE_SPEED", f"{cdm.relative_speed_mps:.6f}", "m/s"))
+        out.append(kvn.kv("RELATIVE_SPEED", f"{cdm.relative_speed_mps:.6f}", "m/s"))
     for name, vec, unit in (("POSITION", cdm.relative_position_rtn_m, "m"),
                             ("VELOCITY", cdm.relative_velocity_rtn_mps, "m/s")):
         if vec is not None:
-            out += [_kv(f"RELATIVE_{name}_{a}", f"{x:.6f}", unit) for a, x in zip("RTN", vec, strict=True)]
-    out += [_kv(k, v) for k, v in cdm.relative.items()]
+            out += [kvn.kv(f"RELATIVE_{name}_{a}", f"{x:.6f}", unit) for a, x in zip("RTN", vec, strict=True)]
+    out += [kvn.kv(k, v) for k, v in cdm.relative.items()]
     if cdm.collision_probability is not None:
-        out.append(_kv("COLLISION_PROBABILITY", f"{cdm.collision_probability:.10e}"))
+        out.append(kvn.kv("COLLISION_PROBABILITY", f"{cdm.collision_probability:.10e}"))
     if cdm.collision_probability_method is not None:
-        out.append(_kv("COLLISION_PROBABILITY_METHOD", cdm.collision_probability_method))
+        out.append(kvn.kv("COLLISION_PROBABILITY_METHOD", cdm.collision_probability_method))
     if cdm.hbr_m is not None:
         out.append(f"COMMENT HBR = {cdm.hbr_m!r} [m]")
     out += _cdm_object_lines("OBJECT1", cdm.object1) + _cdm_object_lines("OBJECT2", cdm.object2)
@@ -281,4 +267,4 @@ def format_cdm(cdm: Cdm) -> str:
 
 def write_cdm(path, cdm: Cdm) -> None:
     """Write :func:`format_cdm` text to ``path``."""
-    _write(path, format_cdm(cdm))
+    kvn.write(path, format_cdm(cdm))

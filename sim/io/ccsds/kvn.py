@@ -1,9 +1,10 @@
 """Shared CCSDS KVN machinery: the format error, CCSDS ASCII time codes, the KVN lexer and value helpers.
 
 Every CCSDS message module (:mod:`sim.io.ccsds.cdm`, :mod:`sim.io.ccsds.oem`, :mod:`sim.io.ccsds.opm`) lexes
-its text with :func:`_lex`, reads numbers through :func:`_num` (which checks the ``[unit]`` against the unit the
-standard prescribes), epochs through :func:`_time` (``datetime64[ns]`` UTC) and writes ``KEYWORD = value [unit]``
-lines with :func:`_kv`. The public API is re-exported by :mod:`sim.io.ccsds`.
+its text with :func:`lex`, reads numbers through :func:`num` (which checks the ``[unit]`` against the unit the
+standard prescribes), epochs through :func:`epoch` (``datetime64[ns]`` UTC) and writes ``KEYWORD = value [unit]``
+lines with :func:`kv`; they use these through the module (``kvn.num``), names shared inside the package. The
+public API (``__all__``) is re-exported by :mod:`sim.io.ccsds`.
 """
 
 from __future__ import annotations
@@ -16,12 +17,13 @@ import numpy as np
 from sim.core.errors import KeepsimError
 from sim.io.ccsds.lines import CcsdsFormatError, Line
 from sim.io.ccsds.xml import xml_lines
+from sim.io.text import ReadMessages, read_text
 
 __all__ = ["KM", "CcsdsFormatError", "format_ccsds_time", "parse_ccsds_time"]
 
 KM = 1000.0
 #: State vector keywords and their units in the text (CDM object data, OPM state vector).
-_STATE = (("X", "km"), ("Y", "km"), ("Z", "km"), ("X_DOT", "km/s"), ("Y_DOT", "km/s"), ("Z_DOT", "km/s"))
+STATE = (("X", "km"), ("Y", "km"), ("Z", "km"), ("X_DOT", "km/s"), ("Y_DOT", "km/s"), ("Z_DOT", "km/s"))
 
 
 # --------------------------------------------------------------------------- time
@@ -73,10 +75,10 @@ def format_ccsds_time(t, decimals: int = 6) -> str:
 # --------------------------------------------------------------------------- KVN lexer
 
 _KV = re.compile(r"^([A-Z0-9_]+)\s*=\s*(.*?)\s*(?:\[([^\]]*)\])?\s*$")
-_BLOCK = {"META_START", "META_STOP", "COVARIANCE_START", "COVARIANCE_STOP"}
+BLOCK = {"META_START", "META_STOP", "COVARIANCE_START", "COVARIANCE_STOP"}
 
 
-def _lex(text: str, src: str) -> list[Line]:
+def lex(text: str, src: str) -> list[Line]:
     """The lines of a KVN message, or of an XML one (first character ``<``) through :mod:`sim.io.ccsds.xml`."""
     if text.lstrip("\ufeff \t\r\n").startswith("<"):
         return xml_lines(text, src)
@@ -91,7 +93,7 @@ def _lex(text: str, src: str) -> list[Line]:
                 raise CcsdsFormatError(src, no, "COMMENT", f"expected 'COMMENT text', got {s!r}")
             body = body.strip()
             out.append(Line(no, "COMMENT", body[1:].strip() if body.startswith("=") else body, None))
-        elif s in _BLOCK:
+        elif s in BLOCK:
             out.append(Line(no, s, "", None))
         elif "=" in s:
             m = _KV.match(s)
@@ -104,7 +106,7 @@ def _lex(text: str, src: str) -> list[Line]:
     return out
 
 
-def _num(src, ln: Line, unit: str | None = None) -> float:
+def num(src, ln: Line, unit: str | None = None) -> float:
     """Float value of a line; its ``[unit]`` (if any) must be ``unit`` (case-insensitive)."""
     try:
         x = float(ln.value)
@@ -117,18 +119,18 @@ def _num(src, ln: Line, unit: str | None = None) -> float:
     return x
 
 
-def _time(src, ln: Line) -> np.datetime64:
+def epoch(src, ln: Line) -> np.datetime64:
     try:
         return parse_ccsds_time(ln.value)
     except ValueError as exc:
         raise CcsdsFormatError(src, ln.no, ln.key, str(exc)) from None
 
 
-def _raw(ln: Line) -> str:
+def raw(ln: Line) -> str:
     return ln.value if ln.unit is None else f"{ln.value} [{ln.unit}]"
 
 
-def _kv(key: str, value, unit: str | None = None) -> str:
+def kv(key: str, value, unit: str | None = None) -> str:
     """One ``KEYWORD = value [unit]`` line; a value can never start another line (see :func:`kvn_value`)."""
     return f"{key:<36} = {kvn_value(value)}" + (f" [{unit}]" if unit else "")
 
@@ -143,29 +145,30 @@ def kvn_value(value) -> str:
                    for ch in text)
 
 
-def _f(x: float) -> str:
+def float_text(x: float) -> str:
     return f"{x:.16e}"
 
 
-def _need(src, found: dict, keys, where: str, line: int):
+def need(src, found: dict, keys, where: str, line: int):
     for k in keys:
         if k not in found:
             raise CcsdsFormatError(src, line, k, f"missing mandatory keyword in {where}")
 
 
-def _check_utc(src, ln: Line):
+def check_utc(src, ln: Line):
     if ln.value.strip().upper() != "UTC":
         raise CcsdsFormatError(src, ln.no, ln.key, f"only UTC is supported, got {ln.value!r}")
 
 
-def _read(path) -> str:
-    try:
-        return Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CcsdsFormatError(str(path), 0, "", f"cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+_READ_MESSAGES = ReadMessages(read="{reason}", encoding="not UTF-8 text (at line {line} column {column})")
 
 
-def _write(path, text: str) -> None:
+def read(path) -> str:
+    """The text of a message file (``<file>: cannot read (...)`` or ``<file>: not UTF-8 text (...)``)."""
+    return read_text(path, str(path), _READ_MESSAGES, lambda message: CcsdsFormatError(str(path), 0, "", message))
+
+
+def write(path, text: str) -> None:
     try:
         Path(path).write_text(text)
     except OSError as exc:

@@ -10,23 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.io.ccsds.kvn import (
-    KM,
-    CcsdsFormatError,
-    Line,
-    _check_utc,
-    _f,
-    _kv,
-    _lex,
-    _need,
-    _num,
-    _raw,
-    _read,
-    _time,
-    _write,
-    format_ccsds_time,
-    parse_ccsds_time,
-)
+from sim.io.ccsds import kvn
+from sim.io.ccsds.kvn import KM, CcsdsFormatError, Line, format_ccsds_time, parse_ccsds_time
 
 __all__ = ["Oem", "OemCovariance", "OemSegment", "format_oem", "parse_oem", "read_oem", "write_oem"]
 
@@ -92,9 +77,9 @@ def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemS
         if ln.key is None:
             raise CcsdsFormatError(src, ln.no, "", f"expected 'KEYWORD = value' in META block, got {ln.value!r}")
         kv[ln.key] = ln
-    _need(src, kv, _OEM_META_REQ, "the META block", start_no)
-    _check_utc(src, kv["TIME_SYSTEM"])
-    start, stop = _time(src, kv["START_TIME"]), _time(src, kv["STOP_TIME"])
+    kvn.need(src, kv, _OEM_META_REQ, "the META block", start_no)
+    kvn.check_utc(src, kv["TIME_SYSTEM"])
+    start, stop = kvn.epoch(src, kv["START_TIME"]), kvn.epoch(src, kv["STOP_TIME"])
     rows, covs, comments = [], [], [c.value for c in meta if c.key == "COMMENT"]
     k = 0
     while k < len(body):
@@ -135,11 +120,11 @@ def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemS
     t = np.array(times, dtype="datetime64[ns]")
     x = np.array(vals) * KM
     deg = kv.get("INTERPOLATION_DEGREE")
-    extra = {k: _raw(v) for k, v in kv.items() if k not in _OEM_META_REQ + ("INTERPOLATION", "INTERPOLATION_DEGREE")}
+    extra = {k: kvn.raw(v) for k, v in kv.items() if k not in _OEM_META_REQ + ("INTERPOLATION", "INTERPOLATION_DEGREE")}
     return OemSegment(kv["OBJECT_NAME"].value, kv["OBJECT_ID"].value, t[0], (t - t[0]).astype(np.int64),
                       x[:, :3], x[:, 3:6], x[:, 6:9] if x.shape[1] == 9 else None, kv["REF_FRAME"].value,
                       kv["CENTER_NAME"].value, kv["INTERPOLATION"].value if "INTERPOLATION" in kv else None,
-                      int(_num(src, deg)) if deg is not None else None, tuple(covs), tuple(comments), extra)
+                      int(kvn.num(src, deg)) if deg is not None else None, tuple(covs), tuple(comments), extra)
 
 
 def _oem_covariances(src, lines: list[Line], start_no: int) -> list[OemCovariance]:
@@ -149,7 +134,7 @@ def _oem_covariances(src, lines: list[Line], start_no: int) -> list[OemCovarianc
     while k < len(lines):
         if lines[k].key != "EPOCH":
             raise CcsdsFormatError(src, lines[k].no, lines[k].key or "", "expected EPOCH to start a covariance")
-        epoch, frame = _time(src, lines[k]), None
+        epoch, frame = kvn.epoch(src, lines[k]), None
         k += 1
         if k < len(lines) and lines[k].key == "COV_REF_FRAME":
             frame, k = lines[k].value, k + 1
@@ -172,7 +157,7 @@ def _oem_covariances(src, lines: list[Line], start_no: int) -> list[OemCovarianc
 
 def parse_oem(text: str, source: str = "<oem>") -> Oem:
     """Parse a KVN OEM (CCSDS 502.0-B-2 sec. 5) into :class:`Oem` (SI, ``t_ns`` from each first sample)."""
-    lines = _lex(text, source)
+    lines = kvn.lex(text, source)
     if not lines or lines[0].key != "CCSDS_OEM_VERS":
         raise CcsdsFormatError(source, lines[0].no if lines else 0, "CCSDS_OEM_VERS", "must be the first keyword")
     head, k = {}, 0
@@ -186,7 +171,7 @@ def parse_oem(text: str, source: str = "<oem>") -> Oem:
         else:
             head[ln.key] = ln
         k += 1
-    _need(source, head, ("CREATION_DATE", "ORIGINATOR"), "the header", lines[0].no)
+    kvn.need(source, head, ("CREATION_DATE", "ORIGINATOR"), "the header", lines[0].no)
     segments = []
     while k < len(lines):
         start = lines[k].no
@@ -198,20 +183,20 @@ def parse_oem(text: str, source: str = "<oem>") -> Oem:
         k = nxt
     if not segments:
         raise CcsdsFormatError(source, 0, "META_START", "no segment in the file")
-    return Oem(tuple(segments), head["ORIGINATOR"].value, _time(source, head["CREATION_DATE"]),
+    return Oem(tuple(segments), head["ORIGINATOR"].value, kvn.epoch(source, head["CREATION_DATE"]),
                head["CCSDS_OEM_VERS"].value, tuple(comments))
 
 
 def read_oem(path) -> Oem:
     """Read a KVN OEM file (see :func:`parse_oem`)."""
-    return parse_oem(_read(path), str(path))
+    return parse_oem(kvn.read(path), str(path))
 
 
 def format_oem(oem: Oem, *, time_decimals: int = 6) -> str:
     """KVN text of an :class:`Oem`: km, km/s (and km/s^2), every number written with full double precision."""
     created = oem.creation_date if oem.creation_date is not None else np.datetime64("now", "ns")
-    out = [_kv("CCSDS_OEM_VERS", oem.version), *[f"COMMENT {c}" for c in oem.comments],
-           _kv("CREATION_DATE", format_ccsds_time(created, 3)), _kv("ORIGINATOR", oem.originator)]
+    out = [kvn.kv("CCSDS_OEM_VERS", oem.version), *[f"COMMENT {c}" for c in oem.comments],
+           kvn.kv("CREATION_DATE", format_ccsds_time(created, 3)), kvn.kv("ORIGINATOR", oem.originator)]
     for seg in oem.segments:
         t = seg.times
         r, v = np.atleast_2d(seg.r_eci_m) / KM, np.atleast_2d(seg.v_eci_mps) / KM
@@ -220,16 +205,16 @@ def format_oem(oem: Oem, *, time_decimals: int = 6) -> str:
                              f"{v.shape} must give n >= 1 samples of 3 components")
         if np.any(np.diff(t) <= np.timedelta64(0, "ns")):
             raise ValueError(f"OemSegment {seg.object_name}: t_ns must increase")
-        out += ["", "META_START", _kv("OBJECT_NAME", seg.object_name), _kv("OBJECT_ID", seg.object_id),
-                _kv("CENTER_NAME", seg.center_name), _kv("REF_FRAME", seg.ref_frame)]
-        out += [_kv(k, val) for k, val in seg.metadata.items() if k == "REF_FRAME_EPOCH"]
-        out += [_kv("TIME_SYSTEM", "UTC"), _kv("START_TIME", format_ccsds_time(t[0], time_decimals))]
-        out += [_kv(k, val) for k, val in seg.metadata.items() if k != "REF_FRAME_EPOCH"]
-        out.append(_kv("STOP_TIME", format_ccsds_time(t[-1], time_decimals)))
+        out += ["", "META_START", kvn.kv("OBJECT_NAME", seg.object_name), kvn.kv("OBJECT_ID", seg.object_id),
+                kvn.kv("CENTER_NAME", seg.center_name), kvn.kv("REF_FRAME", seg.ref_frame)]
+        out += [kvn.kv(k, val) for k, val in seg.metadata.items() if k == "REF_FRAME_EPOCH"]
+        out += [kvn.kv("TIME_SYSTEM", "UTC"), kvn.kv("START_TIME", format_ccsds_time(t[0], time_decimals))]
+        out += [kvn.kv(k, val) for k, val in seg.metadata.items() if k != "REF_FRAME_EPOCH"]
+        out.append(kvn.kv("STOP_TIME", format_ccsds_time(t[-1], time_decimals)))
         if seg.interpolation is not None:
-            out.append(_kv("INTERPOLATION", seg.interpolation))
+            out.append(kvn.kv("INTERPOLATION", seg.interpolation))
         if seg.interpolation_degree is not None:
-            out.append(_kv("INTERPOLATION_DEGREE", int(seg.interpolation_degree)))
+            out.append(kvn.kv("INTERPOLATION_DEGREE", int(seg.interpolation_degree)))
         out += ["META_STOP", ""] + [f"COMMENT {c}" for c in seg.comments]
         acc = None if seg.a_eci_mps2 is None else np.atleast_2d(seg.a_eci_mps2) / KM
         for i in range(t.size):
@@ -239,11 +224,11 @@ def format_oem(oem: Oem, *, time_decimals: int = 6) -> str:
         if seg.covariances:
             out += ["", "COVARIANCE_START"]
             for cv in seg.covariances:
-                out.append(_kv("EPOCH", format_ccsds_time(cv.epoch, time_decimals)))
+                out.append(kvn.kv("EPOCH", format_ccsds_time(cv.epoch, time_decimals)))
                 if cv.ref_frame is not None:
-                    out.append(_kv("COV_REF_FRAME", cv.ref_frame))
+                    out.append(kvn.kv("COV_REF_FRAME", cv.ref_frame))
                 c = np.asarray(cv.cov_m2) / _OEM_COV_SCALE
-                out += [" ".join(_f(c[i, j]) for j in range(i + 1)) for i in range(6)]
+                out += [" ".join(kvn.float_text(c[i, j]) for j in range(i + 1)) for i in range(6)]
             out.append("COVARIANCE_STOP")
     return "\n".join(out) + "\n"
 
@@ -251,4 +236,4 @@ def format_oem(oem: Oem, *, time_decimals: int = 6) -> str:
 def write_oem(path, segments, *, originator: str = "KEEPSIM", creation_date=None, time_decimals: int = 6) -> None:
     """Write OEM segments (an :class:`Oem` or a sequence of :class:`OemSegment`) to ``path`` in KVN."""
     oem = segments if isinstance(segments, Oem) else Oem(tuple(segments), originator, creation_date)
-    _write(path, format_oem(oem, time_decimals=time_decimals))
+    kvn.write(path, format_oem(oem, time_decimals=time_decimals))

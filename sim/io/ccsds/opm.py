@@ -11,22 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.io.ccsds.kvn import (
-    _BLOCK,
-    _STATE,
-    KM,
-    CcsdsFormatError,
-    _check_utc,
-    _kv,
-    _lex,
-    _need,
-    _num,
-    _raw,
-    _read,
-    _time,
-    _write,
-    format_ccsds_time,
-)
+from sim.io.ccsds import kvn
+from sim.io.ccsds.kvn import KM, CcsdsFormatError, format_ccsds_time
 
 __all__ = ["Opm", "OpmManeuver", "format_opm", "opm_maneuvers_from_plan", "parse_opm", "read_opm", "write_opm"]
 
@@ -84,36 +70,36 @@ def opm_maneuvers_from_plan(epoch, t_ns, dv_rtn_mps, duration_s=0.0, delta_mass_
 
 def parse_opm(text: str, source: str = "<opm>") -> Opm:
     """Parse a KVN OPM (CCSDS 502.0-B-2 sec. 3) with any number of MANEUVER blocks into :class:`Opm`."""
-    lines = _lex(text, source)
+    lines = kvn.lex(text, source)
     if not lines or lines[0].key != "CCSDS_OPM_VERS":
         raise CcsdsFormatError(source, lines[0].no if lines else 0, "CCSDS_OPM_VERS", "must be the first keyword")
     got, kw, sc, extra, comments, mans, man, pending = {}, {}, {}, {}, [], [], None, []
     state = np.full(6, np.nan)
-    state_idx = {k: (n, u) for n, (k, u) in enumerate(_STATE)}
+    state_idx = {k: (n, u) for n, (k, u) in enumerate(kvn.STATE)}
 
     def close(no):
         if man is not None:
-            _need(source, man, _MAN_KEYS, "a MANEUVER block", man["_line"])
+            kvn.need(source, man, _MAN_KEYS, "a MANEUVER block", man["_line"])
             mans.append(OpmManeuver(man["MAN_EPOCH_IGNITION"], np.array([man[f"MAN_DV_{i}"] for i in (1, 2, 3)]),
                                     man["MAN_DURATION"], man["MAN_DELTA_MASS"], man["MAN_REF_FRAME"],
                                     tuple(man["_comments"])))
 
     for ln in lines:
         k = ln.key
-        if k is None or k in _BLOCK:
+        if k is None or k in kvn.BLOCK:
             raise CcsdsFormatError(source, ln.no, "", f"expected 'KEYWORD = value', got {ln.value or k!r}")
         if k == "COMMENT":  # a comment belongs to the section that the next keyword opens or continues
             pending.append(ln.value)
             continue
         if k == "MAN_EPOCH_IGNITION":
             close(ln.no)
-            man = {"_line": ln.no, "_comments": pending, k: _time(source, ln)}
+            man = {"_line": ln.no, "_comments": pending, k: kvn.epoch(source, ln)}
             pending = []
             continue
         (man["_comments"] if man is not None and k.startswith("MAN_") else comments).extend(pending)
         pending = []
         if k.startswith("USER_DEFINED_"):
-            extra[k] = _raw(ln)
+            extra[k] = kvn.raw(ln)
             continue
         if k.startswith("MAN_"):
             if man is None or k in man:
@@ -121,7 +107,7 @@ def parse_opm(text: str, source: str = "<opm>") -> Opm:
             if k == "MAN_REF_FRAME":
                 man[k] = ln.value
             elif k in _MAN_KEYS:
-                man[k] = _num(source, ln, {"MAN_DURATION": "s", "MAN_DELTA_MASS": "kg"}.get(k, "km/s"))
+                man[k] = kvn.num(source, ln, {"MAN_DURATION": "s", "MAN_DELTA_MASS": "kg"}.get(k, "km/s"))
                 man[k] *= KM if k.startswith("MAN_DV") else 1.0
                 if k == "MAN_DELTA_MASS" and man[k] > 0:
                     raise CcsdsFormatError(source, ln.no, k, f"must be <= 0 kg, got {ln.value}")
@@ -137,62 +123,62 @@ def parse_opm(text: str, source: str = "<opm>") -> Opm:
         got[k] = ln.no
         if k in state_idx:
             n, unit = state_idx[k]
-            state[n] = _num(source, ln, unit) * KM
+            state[n] = kvn.num(source, ln, unit) * KM
         elif k in ("CREATION_DATE", "EPOCH"):
-            kw[k.lower()] = _time(source, ln)
+            kw[k.lower()] = kvn.epoch(source, ln)
         elif k in ("CCSDS_OPM_VERS", "ORIGINATOR", "OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME"):
             kw["version" if k == "CCSDS_OPM_VERS" else k.lower()] = ln.value
         elif k == "TIME_SYSTEM":
-            _check_utc(source, ln)
+            kvn.check_utc(source, ln)
         elif k == "MASS":
-            kw["mass_kg"] = _num(source, ln, "kg")
+            kw["mass_kg"] = kvn.num(source, ln, "kg")
         elif k in _SC_UNITS:
-            sc[k] = _num(source, ln, _SC_UNITS[k])
+            sc[k] = kvn.num(source, ln, _SC_UNITS[k])
         else:
-            extra[k] = _raw(ln)
+            extra[k] = kvn.raw(ln)
     close(0)
     comments.extend(pending)
-    _need(source, got, ("CREATION_DATE", "ORIGINATOR", "OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME",
-                        "TIME_SYSTEM", "EPOCH") + tuple(k for k, _ in _STATE), "the OPM", lines[0].no)
+    kvn.need(source, got, ("CREATION_DATE", "ORIGINATOR", "OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME",
+                        "TIME_SYSTEM", "EPOCH") + tuple(k for k, _ in kvn.STATE), "the OPM", lines[0].no)
     return Opm(r_eci_m=state[:3], v_eci_mps=state[3:], maneuvers=tuple(mans), spacecraft=sc, extra=extra,
                comments=tuple(comments), **kw)
 
 
 def read_opm(path) -> Opm:
     """Read a KVN OPM file (see :func:`parse_opm`)."""
-    return parse_opm(_read(path), str(path))
+    return parse_opm(kvn.read(path), str(path))
 
 
 def format_opm(opm: Opm, *, time_decimals: int = 6) -> str:
     """KVN text of an :class:`Opm` (km, km/s for the state and MAN_DV; s, kg otherwise)."""
     created = opm.creation_date if opm.creation_date is not None else np.datetime64("now", "ns")
-    out = [_kv("CCSDS_OPM_VERS", opm.version), _kv("CREATION_DATE", format_ccsds_time(created, 3)),
-           _kv("ORIGINATOR", opm.originator), *[f"COMMENT {c}" for c in opm.comments],
-           _kv("OBJECT_NAME", opm.object_name), _kv("OBJECT_ID", opm.object_id), _kv("CENTER_NAME", opm.center_name),
-           _kv("REF_FRAME", opm.ref_frame), _kv("TIME_SYSTEM", "UTC"), _kv("EPOCH", format_ccsds_time(opm.epoch,
-                                                                                                   time_decimals))]
+    out = [kvn.kv("CCSDS_OPM_VERS", opm.version), kvn.kv("CREATION_DATE", format_ccsds_time(created, 3)),
+           kvn.kv("ORIGINATOR", opm.originator), *[f"COMMENT {c}" for c in opm.comments],
+           kvn.kv("OBJECT_NAME", opm.object_name), kvn.kv("OBJECT_ID", opm.object_id),
+           kvn.kv("CENTER_NAME", opm.center_name), kvn.kv("REF_FRAME", opm.ref_frame), kvn.kv("TIME_SYSTEM", "UTC"),
+           kvn.kv("EPOCH", format_ccsds_time(opm.epoch, time_decimals))]
     sv = np.concatenate([np.asarray(opm.r_eci_m, float), np.asarray(opm.v_eci_mps, float)]) / KM
-    out += [_kv(k, repr(float(x)), u) for (k, u), x in zip(_STATE, sv, strict=True)]
+    out += [kvn.kv(k, repr(float(x)), u) for (k, u), x in zip(kvn.STATE, sv, strict=True)]
     late = [k for k in opm.extra if k.startswith(("COV_REF_FRAME", "C", "USER_DEFINED_")) and k not in _KEPLER]
-    out += [_kv(k, v) for k, v in opm.extra.items() if k not in late]
+    out += [kvn.kv(k, v) for k, v in opm.extra.items() if k not in late]
     if opm.mass_kg is not None:
-        out.append(_kv("MASS", repr(float(opm.mass_kg)), "kg"))
-    out += [_kv(k, repr(float(v)), _SC_UNITS[k]) for k, v in opm.spacecraft.items()]
-    out += [_kv(k, opm.extra[k]) for k in late if not k.startswith("USER_DEFINED_")]
+        out.append(kvn.kv("MASS", repr(float(opm.mass_kg)), "kg"))
+    out += [kvn.kv(k, repr(float(v)), _SC_UNITS[k]) for k, v in opm.spacecraft.items()]
+    out += [kvn.kv(k, opm.extra[k]) for k in late if not k.startswith("USER_DEFINED_")]
     for m in opm.maneuvers:
         dv = np.asarray(m.dv_mps, dtype=float).reshape(3)
         if not (np.all(np.isfinite(dv)) and m.duration_s >= 0 and m.delta_mass_kg <= 0):
             raise ValueError(f"OpmManeuver at {m.epoch_ignition}: need finite dv_mps, duration_s >= 0 s and "
                              f"delta_mass_kg <= 0 kg, got {dv}, {m.duration_s}, {m.delta_mass_kg}")
         out += ["", *[f"COMMENT {c}" for c in m.comments],
-                _kv("MAN_EPOCH_IGNITION", format_ccsds_time(m.epoch_ignition, time_decimals)),
-                _kv("MAN_DURATION", repr(float(m.duration_s)), "s"),
-                _kv("MAN_DELTA_MASS", repr(float(m.delta_mass_kg)), "kg"), _kv("MAN_REF_FRAME", m.ref_frame)]
-        out += [_kv(f"MAN_DV_{i + 1}", f"{dv[i] / KM:.15e}", "km/s") for i in range(3)]
-    out += [_kv(k, opm.extra[k]) for k in late if k.startswith("USER_DEFINED_")]
+                kvn.kv("MAN_EPOCH_IGNITION", format_ccsds_time(m.epoch_ignition, time_decimals)),
+                kvn.kv("MAN_DURATION", repr(float(m.duration_s)), "s"),
+                kvn.kv("MAN_DELTA_MASS", repr(float(m.delta_mass_kg)), "kg"), kvn.kv("MAN_REF_FRAME", m.ref_frame)]
+        out += [kvn.kv(f"MAN_DV_{i + 1}", f"{dv[i] / KM:.15e}", "km/s") for i in range(3)]
+    out += [kvn.kv(k, opm.extra[k]) for k in late if k.startswith("USER_DEFINED_")]
     return "\n".join(out) + "\n"
 
 
 def write_opm(path, opm: Opm, *, time_decimals: int = 6) -> None:
     """Write :func:`format_opm` text to ``path`` (one OPM; a plan is one OPM with several manoeuvres)."""
-    _write(path, format_opm(opm, time_decimals=time_decimals))
+    kvn.write(path, format_opm(opm, time_decimals=time_decimals))

@@ -7,8 +7,10 @@ tree in SI units (metres, radians, seconds, kilograms) whose :meth:`Scenario.res
 fully resolved file (every default filled, SI keys), which loads back to an equal object.
 
 Shells are validated and kept as parameters (the builders in ``constellations`` expand them); the
-atmosphere is described by a plain dict (:meth:`ForceModel.atmosphere_spec`) for the atmosphere
-factory; policy sub-tables are validated by a hook the caller passes in.
+``ForceModelSpec`` record goes to the atmosphere factory as it is
+(:func:`sim.forces.atmosphere.factory.atmosphere_from_settings`); policy sub-tables are validated by a hook the
+caller passes in, once: ``Scenario.policy.configs`` holds what it returns (nothing for ``none``
+without a table).
 
 This module holds the public entry points and re-exports the parts: the record types
 (:mod:`sim.io.scenario.records`), one value (:mod:`sim.io.scenario.values`), one table
@@ -47,12 +49,12 @@ from typing import Any
 
 from sim.core.constants import JULIAN_YEAR_S
 from sim.core.errors import ScenarioError
-from sim.io.scenario.problems import _Collector, _raise, _syntax_error, field_name
+from sim.io.scenario.problems import Collector, field_name, raise_collected
 from sim.io.scenario.records import (
     RECORDS,
     ExecutionErrors,
     Fault,
-    ForceModel,
+    ForceModelSpec,
     Formation,
     Navigation,
     Output,
@@ -65,17 +67,20 @@ from sim.io.scenario.records import (
     Shell,
     Spacecraft,
 )
-from sim.io.scenario.resolve import PolicyHook, _keep_raw, _policy_configs, _resolve
-from sim.io.scenario.values import _Bad, _convert, _number
+from sim.io.scenario.resolve import PolicyHook, keep_raw, resolve_scenario, validated_policy_configs
+from sim.io.scenario.values import Bad, convert_value, number_value
 from sim.io.schema import fields as S
-from sim.io.text import TextFileError, read_utf8
+from sim.io.text import ReadMessages, parse_text, read_text
 
 COMMAND_LINE = "<command line>"
+#: How a scenario that cannot be read or parsed is reported.
+READ_MESSAGES = ReadMessages(read="{source}:1: file: {reason}", encoding="{source}:{line}: toml: not UTF-8 text",
+                             syntax="{source}:{line}: toml: {reason} ({position})")
 
 __all__ = [
     "COMMAND_LINE", "PolicyHook", "load_scenario_text", "load_scenario", "apply_overrides", "field_name",
     # the record types (sim.io.scenario.records)
-    "RECORDS", "Scenario", "ForceModel", "Spacecraft", "Shell", "PlaneBias", "Satellite", "PolicySpec", "Output",
+    "RECORDS", "Scenario", "ForceModelSpec", "Spacecraft", "Shell", "PlaneBias", "Satellite", "PolicySpec", "Output",
     "ExecutionErrors", "Navigation", "Fault", "Reentry", "Screening", "Formation",
 ]
 
@@ -90,16 +95,13 @@ def load_scenario_text(text: str, name: str = "<scenario>", validate_policy: Pol
     ScenarioError
         with every problem found, one ``name:line: field: message`` each.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise _syntax_error(exc, name, text) from None
+    data = parse_text(text, tomllib.loads, name, READ_MESSAGES, ScenarioError)
     if base_dir is None:
         base_dir = Path(name).parent if Path(name).parent.is_dir() else Path.cwd()
-    errors = _Collector()
-    scenario = _resolve(data, name, Path(base_dir).resolve(), validate_policy, errors)
+    errors = Collector()
+    scenario = resolve_scenario(data, name, Path(base_dir).resolve(), validate_policy, errors)
     if scenario is None:
-        _raise(errors, name, text)
+        raise_collected(errors, name, text)
     return scenario
 
 
@@ -120,13 +122,7 @@ def load_scenario(path: str | Path, validate_policy: PolicyHook | None = None) -
         with every problem found; never another exception for a bad file.
     """
     source = str(path)
-
-    try:
-        text = read_utf8(path)
-    except TextFileError as exc:
-        if exc.line is None:
-            raise ScenarioError([f"{source}:1: file: {exc.reason}"]) from None
-        raise ScenarioError([f"{source}:{exc.line}: toml: not UTF-8 text"]) from None
+    text = read_text(path, source, READ_MESSAGES, ScenarioError)
     return load_scenario_text(text, source, validate_policy, Path(path).resolve().parent)
 
 
@@ -136,32 +132,32 @@ def apply_overrides(scenario: Scenario, years: float | None = None, policy: str 
 
     Raises ``ScenarioError`` (``<command line>:1: years: must be > 0 (years), got -1``) on a bad value.
     """
-    errors = _Collector()
+    errors = Collector()
     changes: dict[str, Any] = {}
     if years is not None:
         f = S.Field("years", "float", "", gt=0, le=100)
         try:
-            changes["duration_s"] = _number(f, years, S.Unit("s", 1.0, "years")) * JULIAN_YEAR_S
-        except _Bad as b:
+            changes["duration_s"] = number_value(f, years, S.Unit("s", 1.0, "years")) * JULIAN_YEAR_S
+        except Bad as b:
             errors.add(("years",), b.message)
     if seed is not None:
         try:
-            changes["seed"] = _convert(S.SCENARIO.field_for("seed"), "seed", seed, {})
-        except _Bad as b:
+            changes["seed"] = convert_value(S.SCENARIO.field_for("seed"), "seed", seed, {})
+        except Bad as b:
             errors.add(("seed",), b.message)
     if policy is not None:
         p = scenario.policy or PolicySpec(kind="none", check_interval_s=86400.0)
         try:
-            kind = _convert(S.POLICY.field_for("kind"), "kind", policy, {})
+            kind = convert_value(S.POLICY.field_for("kind"), "kind", policy, {})
             for _, message in S.POLICY.checks[0]({"kind": kind}, {}):
-                raise _Bad(message)
-        except _Bad as b:
+                raise Bad(message)
+        except Bad as b:
             errors.add(("policy",), b.message)
         else:
             configs = dict(p.configs)
             if kind != "none" and kind not in configs:
-                configs.update(_policy_configs(kind, {}, validate_policy or _keep_raw, errors))
+                configs.update(validated_policy_configs(kind, {}, validate_policy or keep_raw, errors))
             changes["policy"] = dataclasses.replace(p, kind=kind, configs=configs)
     if errors.items:
-        _raise(errors, COMMAND_LINE, None)
+        raise_collected(errors, COMMAND_LINE, None)
     return dataclasses.replace(scenario, **changes)

@@ -1,19 +1,16 @@
 """Problems found in a scenario: collect them by key path, report them as ``file:line: field: message``.
 
-Every problem of a file is gathered first (:class:`_Collector`), then raised at once as a
-:class:`sim.core.errors.ScenarioError`, sorted by line (:func:`_raise`); TOML syntax errors get the same form.
+Every problem of a file is gathered first (:class:`Collector`), then raised at once as a
+:class:`sim.core.errors.ScenarioError`, sorted by line (:func:`raise_collected`).
 """
 
 from __future__ import annotations
-
-import re
-import tomllib
 
 from sim.core.errors import ScenarioError
 from sim.io.tomlpos import TomlLocator
 
 
-class _Collector:
+class Collector:
     """Problems found so far, each ``(path, message)``."""
 
     def __init__(self) -> None:
@@ -32,8 +29,7 @@ def field_name(path) -> str:
     return out
 
 
-
-def _raise(errors: _Collector, source: str, text: str | None) -> None:
+def raise_collected(errors: Collector, source: str, text: str | None) -> None:
     locator = TomlLocator(text) if text is not None else None
     rows = []
     for order, (path, field, message) in enumerate(errors.items):
@@ -41,12 +37,3 @@ def _raise(errors: _Collector, source: str, text: str | None) -> None:
         rows.append((line, order, f"{source}:{line}: {field or field_name(path)}: {message}"))
     raise ScenarioError(list(dict.fromkeys(m for _, _, m in sorted(rows))))
 
-
-def _syntax_error(exc: tomllib.TOMLDecodeError, source: str, text: str) -> ScenarioError:
-    msg = str(exc)
-    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", msg)
-    if m:
-        return ScenarioError([f"{source}:{m[1]}: toml: {msg[:m.start()]} (column {m[2]})"])
-    m = re.search(r"\s*\(at end of document\)$", msg)
-    line = text.count("\n") + 1
-    return ScenarioError([f"{source}:{line}: toml: {msg[:m.start()] if m else msg} (at end of file)"])

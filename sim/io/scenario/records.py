@@ -19,25 +19,8 @@ _PY = {"float": float, "int": int, "bool": bool, "str": str, "epoch": str, "path
        "floats": tuple, "strs": tuple}
 
 
-def _own_keys(sec: S.Section) -> list[str]:
+def own_keys(sec: S.Section) -> list[str]:
     return list(dict.fromkeys(f.si_key for f in sec.fields))
-
-
-def _atmosphere_spec(self) -> dict:
-    """Plain description of the density model for ``make_atmosphere(spec, epoch, source_name)``."""
-    if self.atmosphere == "exponential":
-        return {"model": "exponential", "rho0_kgpm3": self.rho0_kgpm3, "h0_m": self.h0_m,
-                "scale_height_m": self.scale_height_m}
-    if self.atmosphere != "nrlmsis":
-        return {"model": self.atmosphere}
-    if self.solar_activity == "constant":
-        return {"model": "nrlmsis", "f107_sfu": self.f107_sfu, "f107a_sfu": self.f107a_sfu, "ap": self.ap}
-    if self.solar_activity == "table":
-        return {"model": "nrlmsis", "solar_activity": {"kind": "table", "file": self.solar_activity_file}}
-    return {"model": "nrlmsis", "solar_activity": {
-        "kind": "cycle", "f107_min_sfu": self.f107_min_sfu, "f107_max_sfu": self.f107_max_sfu,
-        "cycle_min_epoch_utc": self.cycle_min_epoch_utc, "cycle_period_s": self.cycle_period_s,
-        "ap": self.ap}}
 
 
 def _earth_model(self) -> EarthModel:
@@ -49,25 +32,24 @@ def _earth_model(self) -> EarthModel:
 
 def _make_record(sec: S.Section, extra: list, namespace: dict | None = None) -> type:
     fields = [(k, _PY[sec.field_for(k).kind if sec.field_for(k) else "str"] | None,
-               dataclasses.field(default=None)) for k in _own_keys(sec)]
+               dataclasses.field(default=None)) for k in own_keys(sec)]
     doc = f"{sec.doc}\n\nAttributes (SI)\n---------------\n" + "\n".join(
         f"{f.si_key} : {f.doc}" for f in sec.fields)
     cls_name = "".join(p.capitalize() for p in sec.name.split("_"))
-    cls_name = {"Shells": "Shell", "Satellites": "Satellite", "Faults": "Fault", "Policy": "PolicySpec",
-                "PlaneBiases": "PlaneBias"}.get(cls_name, cls_name)
+    cls_name = {"ForceModel": "ForceModelSpec", "Shells": "Shell", "Satellites": "Satellite", "Faults": "Fault",
+                "Policy": "PolicySpec", "PlaneBiases": "PlaneBias"}.get(cls_name, cls_name)
     cls = dataclasses.make_dataclass(cls_name, fields + extra, frozen=True,
                                      namespace={"__doc__": doc, **(namespace or {})})
     cls.__module__ = "sim.io.scenario.loader"  # their public home, which re-exports them
     return cls
 
 
-ForceModel = _make_record(S.FORCE_MODEL, [], {"atmosphere_spec": _atmosphere_spec,
-                                              "earth_model": _earth_model})
+ForceModelSpec = _make_record(S.FORCE_MODEL, [], {"earth_model": _earth_model})
 Spacecraft = _make_record(S.SPACECRAFT, [])
 PolicySpec = _make_record(S.POLICY, [("tables", dict, dataclasses.field(default_factory=dict)),
                                      ("configs", dict, dataclasses.field(default_factory=dict))],
                           {"config": property(lambda self: self.configs.get(self.kind))})
-RECORDS: dict[str, type] = {"force_model": ForceModel, "spacecraft": Spacecraft, "policy": PolicySpec}
+RECORDS: dict[str, type] = {"force_model": ForceModelSpec, "spacecraft": Spacecraft, "policy": PolicySpec}
 for _sec in S.SECTIONS[1:]:
     if _sec.name not in RECORDS:
         _extra = [("spacecraft", Spacecraft, dataclasses.field(default=None))] if _sec.inherit else []
@@ -79,7 +61,7 @@ ExecutionErrors, Navigation = RECORDS["execution_errors"], RECORDS["navigation"]
 
 def _resolved_dict(self) -> dict:
     """The fully resolved scenario (defaults filled, SI keys), ready for ``tomli_w.dumps``."""
-    out: dict[str, Any] = {"scenario": _plain({k: getattr(self, k) for k in _own_keys(S.SCENARIO)})}
+    out: dict[str, Any] = {"scenario": _plain({k: getattr(self, k) for k in own_keys(S.SCENARIO)})}
     for sec in S.SECTIONS[1:]:
         value = getattr(self, sec.name)
         if value is None or value == ():
@@ -93,9 +75,9 @@ def _plain(d: dict) -> dict:
 
 
 def _record_dict(sec: S.Section, rec) -> dict:
-    d = _plain({k: getattr(rec, k) for k in _own_keys(sec)})
+    d = _plain({k: getattr(rec, k) for k in own_keys(sec)})
     if sec.inherit:
-        d.update(_plain({k: getattr(rec.spacecraft, k) for k in _own_keys(S.SECTION_BY_NAME[sec.inherit])}))
+        d.update(_plain({k: getattr(rec.spacecraft, k) for k in own_keys(S.SECTION_BY_NAME[sec.inherit])}))
     if sec.open_tables:
         d.update(copy.deepcopy(rec.tables))
     return d
@@ -103,7 +85,7 @@ def _record_dict(sec: S.Section, rec) -> dict:
 
 Scenario = dataclasses.make_dataclass(
     "Scenario",
-    [("source_path", str)] + [(k, Any) for k in _own_keys(S.SCENARIO)] + [("epoch", np.datetime64)]
+    [("source_path", str)] + [(k, Any) for k in own_keys(S.SCENARIO)] + [("epoch", np.datetime64)]
     + [(s.name, tuple if s.array else RECORDS[s.name] | None) for s in S.SECTIONS[1:]],
     frozen=True,
     namespace={"resolved_dict": _resolved_dict, "__doc__": (

@@ -1,6 +1,6 @@
 """The whole scenario file: resolve every section, expand imports, check across tables, validate policies.
 
-:func:`_resolve` turns the parsed TOML tree into a :class:`sim.io.scenario.loader.Scenario`, or ``None`` with
+:func:`resolve_scenario` turns the parsed TOML tree into a :class:`sim.io.scenario.loader.Scenario`, or ``None`` with
 every problem in the collector; the public loaders are in :mod:`sim.io.scenario.loader`.
 """
 
@@ -17,10 +17,10 @@ import numpy as np
 from sim.core.errors import ConfigError
 from sim.core.time import parse_epoch_utc
 from sim.io.imports import ImportFileError, read_import
-from sim.io.scenario.problems import _Collector, field_name
-from sim.io.scenario.records import Scenario, _own_keys
-from sim.io.scenario.tables import _build, _process
-from sim.io.scenario.values import _describe
+from sim.io.scenario.problems import Collector, field_name
+from sim.io.scenario.records import Scenario, own_keys
+from sim.io.scenario.tables import build_record, process
+from sim.io.scenario.values import describe
 from sim.io.schema import fields as S
 from sim.kernels.mean_elements import MAX_ECCENTRICITY as max_e
 
@@ -28,12 +28,12 @@ from sim.kernels.mean_elements import MAX_ECCENTRICITY as max_e
 PolicyHook = Callable[[str, dict], object]
 
 
-def _keep_raw(kind: str, table: dict) -> object:
+def keep_raw(kind: str, table: dict) -> object:
     return copy.deepcopy(table)
 
 
 
-def _policy_configs(kind: str, tables: dict, hook: PolicyHook, errors: _Collector) -> dict:
+def validated_policy_configs(kind: str, tables: dict, hook: PolicyHook, errors: Collector) -> dict:
     configs = {}
     todo = list(tables.items())
     if kind != "none" and kind not in tables:
@@ -51,9 +51,9 @@ def _policy_configs(kind: str, tables: dict, hook: PolicyHook, errors: _Collecto
     return configs
 
 
-def _resolve(data: dict, source: str, base_dir: Path, hook: PolicyHook | None,
-             errors: _Collector) -> Scenario | None:
-    hook = hook or _keep_raw
+def resolve_scenario(data: dict, source: str, base_dir: Path, hook: PolicyHook | None,
+             errors: Collector) -> Scenario | None:
+    hook = hook or keep_raw
     for key, value in data.items():
         if key not in S.SECTION_BY_NAME:
             what = "unknown section" if isinstance(value, dict) else "unknown key"
@@ -66,11 +66,11 @@ def _resolve(data: dict, source: str, base_dir: Path, hook: PolicyHook | None,
         if sec.array:
             raw = [] if raw is None else raw
             if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
-                errors.add((sec.name,), f"must be an array of tables [[{sec.name}]], got {_describe(raw)}")
+                errors.add((sec.name,), f"must be an array of tables [[{sec.name}]], got {describe(raw)}")
                 out[sec.name] = None
                 continue
             parent = ctx.get(sec.inherit)
-            values = [_process(sec, t, (sec.name, j), ctx, errors, parent)[0] for j, t in enumerate(raw)]
+            values = [process(sec, t, (sec.name, j), ctx, errors, parent)[0] for j, t in enumerate(raw)]
             ctx[sec.name] = values
             out[sec.name] = values
             continue
@@ -83,9 +83,9 @@ def _resolve(data: dict, source: str, base_dir: Path, hook: PolicyHook | None,
                 continue
             raw = {}
         if not isinstance(raw, dict):
-            errors.add((sec.name,), f"must be a table [{sec.name}], got {_describe(raw)}")
+            errors.add((sec.name,), f"must be a table [{sec.name}], got {describe(raw)}")
             continue
-        v, tables = _process(sec, raw, (sec.name,), ctx, errors)
+        v, tables = process(sec, raw, (sec.name,), ctx, errors)
         ctx[sec.name] = v
         out[sec.name] = (v, tables)
     _expand_imports(out, ctx, errors)
@@ -95,26 +95,26 @@ def _resolve(data: dict, source: str, base_dir: Path, hook: PolicyHook | None,
         pv, tables = out["policy"]
         kind_ok = not any(p[:2] == ("policy", "kind") for p, _, _ in errors.items)
         if pv.get("kind") is not None and kind_ok:
-            policy_configs = _policy_configs(pv["kind"], tables, hook, errors)
+            policy_configs = validated_policy_configs(pv["kind"], tables, hook, errors)
     if errors.items:
         return None
     sv = out["scenario"][0]
     sv["name"] = sv["name"] or Path(source).stem or "scenario"
-    kwargs = {k: sv[k] for k in _own_keys(S.SCENARIO)}
+    kwargs = {k: sv[k] for k in own_keys(S.SCENARIO)}
     kwargs["epoch"] = parse_epoch_utc(sv["epoch_utc"])
     for sec in S.SECTIONS[1:]:
         value = out[sec.name]
         if sec.array:
-            kwargs[sec.name] = tuple(_build(sec, v) for v in value)
+            kwargs[sec.name] = tuple(build_record(sec, v) for v in value)
         elif value is None:
             kwargs[sec.name] = None
         else:
             extra = {"tables": copy.deepcopy(value[1]), "configs": policy_configs} if sec.open_tables else None
-            kwargs[sec.name] = _build(sec, value[0], extra)
+            kwargs[sec.name] = build_record(sec, value[0], extra)
     return Scenario(source_path=source, **kwargs)
 
 
-def _expand_imports(out: dict, ctx: dict, errors: _Collector) -> None:
+def _expand_imports(out: dict, ctx: dict, errors: Collector) -> None:
     """Replace every valid ``[[imports]]`` table by explicit Cartesian satellites (:mod:`sim.io.imports`).
 
     The imported satellites are appended to ``satellites`` (osculating, ``element_set = "cartesian"``, the
@@ -129,7 +129,7 @@ def _expand_imports(out: dict, ctx: dict, errors: _Collector) -> None:
     re_m = (ctx.get("force_model") or {}).get("re_m") or S.EARTH_RE_M
     mu = (ctx.get("force_model") or {}).get("mu_m3ps2") or S.EARTH_MU_M3PS2
     taken = {v.get("id"): ("satellites", j, "id") for j, v in enumerate(sats)}
-    blank = dict.fromkeys(_own_keys(S.SATELLITES))
+    blank = dict.fromkeys(own_keys(S.SATELLITES))
     for j, v in enumerate(tables):
         epoch = v.get("epoch_utc") or scenario_epoch
         if epoch is None or any(p[:2] == ("imports", j) for p, _, _ in errors.items):
@@ -160,7 +160,7 @@ def _expand_imports(out: dict, ctx: dict, errors: _Collector) -> None:
                 errors.add(("imports", j, "id_prefix" if sid in taken else "file"), problem)
                 continue
             taken[sid] = ("imports", j, "file")
-            sats.append({**blank, **{k: v[k] for k in _own_keys(S.SPACECRAFT)}, "id": sid,
+            sats.append({**blank, **{k: v[k] for k in own_keys(S.SPACECRAFT)}, "id": sid,
                          "elements": "osculating", "element_set": "cartesian",
                          "r_eci_m": tuple(float(x) for x in r), "v_eci_mps": tuple(float(x) for x in vel)})
     if not any(p[:1] == ("imports",) for p, _, _ in errors.items):  # consumed: now explicit satellites
@@ -183,7 +183,7 @@ def _id_problem(name) -> str | None:
     return None
 
 
-def _global_checks(out: dict, errors: _Collector) -> None:
+def _global_checks(out: dict, errors: Collector) -> None:
     """Checks across tables: something to simulate, unique satellite ids and shell prefixes, one
     ``[[plane_biases]]`` entry per plane (and per slot)."""
     if out.get("shells") == [] and out.get("satellites") == [] and not out.get("imports"):

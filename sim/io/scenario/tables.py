@@ -1,7 +1,7 @@
 """One scenario table: validate the keys of one section's table against the schema, build its record.
 
-:func:`_process` walks a :class:`sim.io.schema.fields.Section` (conditions, defaults, SI twins, one-of groups,
-checks, inherited ``[spacecraft]`` keys); :func:`_build` turns its SI values into the section's record.
+:func:`process` walks a :class:`sim.io.schema.fields.Section` (conditions, defaults, SI twins, one-of groups,
+checks, inherited ``[spacecraft]`` keys); :func:`build_record` turns its SI values into the section's record.
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from __future__ import annotations
 import difflib
 from typing import Any
 
-from sim.io.scenario.problems import _Collector
-from sim.io.scenario.records import RECORDS, _own_keys
-from sim.io.scenario.values import _Bad, _convert, _default
+from sim.io.scenario.problems import Collector
+from sim.io.scenario.records import RECORDS, own_keys
+from sim.io.scenario.values import Bad, convert_value, default
 from sim.io.schema import fields as S
 
 
@@ -29,12 +29,12 @@ def _applies(f: S.Field, v: dict, bad: set) -> bool | None:
     return True
 
 
-def _unknown(errors: _Collector, path: tuple, key: str, known) -> None:
+def _unknown(errors: Collector, path: tuple, key: str, known) -> None:
     near = difflib.get_close_matches(str(key), list(known), n=1)
     errors.add(path, "unknown key" + (f" (did you mean {near[0]}?)" if near else ""))
 
 
-def _process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: _Collector,
+def process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: Collector,
              parent: dict | None = None) -> tuple[dict, dict]:
     """Validate one table of section ``sec``; return its SI values and its open sub-tables.
 
@@ -81,8 +81,8 @@ def _process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: _Collect
             bad.add(si_key)
         elif used:
             try:
-                v[si_key] = _convert(f, used[0], raw[used[0]], ctx)
-            except _Bad as b:
+                v[si_key] = convert_value(f, used[0], raw[used[0]], ctx)
+            except Bad as b:
                 errors.add(path + (used[0],) + (() if b.index is None else (b.index,)), b.message)
                 bad.add(si_key)
         elif inherited and f in inherited.fields:  # an invalid parent was reported there
@@ -93,7 +93,7 @@ def _process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: _Collect
             errors.add(path + (f.key,), f"missing required key{twin}{why}")
             bad.add(si_key)
         else:
-            v[si_key] = _default(f, ctx)
+            v[si_key] = default(f, ctx)
     for keys, required in sec.one_of:
         members = [sec.field_for(k) for k in keys]
         if not any(m.si_key in applicable for m in members):
@@ -117,10 +117,10 @@ def _process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: _Collect
     return v, tables
 
 
-def _build(sec: S.Section, v: dict, extra: dict | None = None):
+def build_record(sec: S.Section, v: dict, extra: dict | None = None):
     rec = RECORDS[sec.name]
-    kwargs = {k: v.get(k) for k in _own_keys(sec)}
+    kwargs = {k: v.get(k) for k in own_keys(sec)}
     if sec.inherit:
         parent = S.SECTION_BY_NAME[sec.inherit]
-        kwargs["spacecraft"] = RECORDS[parent.name](**{k: v.get(k) for k in _own_keys(parent)})
+        kwargs["spacecraft"] = RECORDS[parent.name](**{k: v.get(k) for k in own_keys(parent)})
     return rec(**kwargs, **(extra or {}))

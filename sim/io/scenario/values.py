@@ -1,6 +1,6 @@
 """One scenario value: check a raw TOML value against its :class:`sim.io.schema.fields.Field`, convert it to SI.
 
-A bad value raises the private ``_Bad`` (its message, and the index for an array element); the table
+A bad value raises the private ``Bad`` (its message, and the index for an array element); the table
 walker (:mod:`sim.io.scenario.tables`) turns it into a ``file:line`` problem.
 """
 
@@ -16,13 +16,13 @@ from sim.core.time import parse_epoch_utc
 from sim.io.schema import fields as S
 
 
-class _Bad(Exception):
+class Bad(Exception):
     def __init__(self, message: str, index: int | None = None) -> None:
         super().__init__(message)
         self.message, self.index = message, index
 
 
-def _describe(x) -> str:
+def describe(x) -> str:
     if isinstance(x, bool):
         return f"boolean {str(x).lower()}"
     names = [(int, "integer"), (float, "float"), (str, "string"), (list, "array"), (dict, "table"),
@@ -50,93 +50,87 @@ def _bounds_text(f: S.Field, unit: S.Unit) -> str:
     return text + (f" ({unit.label})" if unit.label else "")
 
 
-def _in_range(f: S.Field, x_si: float) -> bool:
-    k = f.unit.to_si
-    return ((f.gt is None or x_si > f.gt * k) and (f.ge is None or x_si >= f.ge * k)
-            and (f.lt is None or x_si < f.lt * k) and (f.le is None or x_si <= f.le * k))
-
-
-def _number(f: S.Field, raw, unit: S.Unit, index: int | None = None) -> float:
+def number_value(f: S.Field, raw, unit: S.Unit, index: int | None = None) -> float:
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-        raise _Bad(f"must be a number, got {_describe(raw)}", index)
+        raise Bad(f"must be a number, got {describe(raw)}", index)
     try:
         x = float(raw)
     except OverflowError:
         x = math.inf
     if not math.isfinite(x):
-        raise _Bad(f"must be a finite number, got {raw!r}", index)
+        raise Bad(f"must be a finite number, got {raw!r}", index)
     x_si = x * unit.to_si
     if not math.isfinite(x_si):
-        raise _Bad(f"must be a finite number, got {raw!r} (beyond the float range in {unit.si or 'SI'})", index)
-    if not _in_range(f, x_si):
-        raise _Bad(f"{_bounds_text(f, unit)}, got {raw!r}", index)
+        raise Bad(f"must be a finite number, got {raw!r} (beyond the float range in {unit.si or 'SI'})", index)
+    if not f.admits(x_si, f.unit.to_si):
+        raise Bad(f"{_bounds_text(f, unit)}, got {raw!r}", index)
     return x_si
 
 
 def _epoch(raw) -> tuple[str, np.datetime64]:
     if isinstance(raw, _dt.datetime):
         if raw.tzinfo is None or raw.utcoffset() != _dt.timedelta(0):
-            raise _Bad(f"give the epoch in UTC with a trailing Z, got {raw.isoformat()}")
+            raise Bad(f"give the epoch in UTC with a trailing Z, got {raw.isoformat()}")
         raw = raw.replace(tzinfo=None).isoformat() + "Z"
     if not isinstance(raw, str):
-        raise _Bad(f"must be an ISO-8601 UTC epoch like \"2026-01-01T00:00:00Z\", got {_describe(raw)}")
+        raise Bad(f"must be an ISO-8601 UTC epoch like \"2026-01-01T00:00:00Z\", got {describe(raw)}")
     try:
         epoch = parse_epoch_utc(raw)
     except (ValueError, OverflowError):
-        raise _Bad(f"must be an ISO-8601 UTC epoch like \"2026-01-01T00:00:00Z\", got {raw!r}") from None
+        raise Bad(f"must be an ISO-8601 UTC epoch like \"2026-01-01T00:00:00Z\", got {raw!r}") from None
     text = np.datetime_as_string(epoch, unit="ns")
     if text[:10] != raw.strip()[:10]:  # datetime64[ns] wraps silently outside its span
-        raise _Bad(f"must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
+        raise Bad(f"must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
     return (text.rstrip("0").rstrip(".") if "." in text else text) + "Z", epoch
 
 
-def _convert(f: S.Field, key: str, raw, ctx: dict):
-    """Check one raw value against its field; return it in SI (tuples for arrays) or raise ``_Bad``."""
+def convert_value(f: S.Field, key: str, raw, ctx: dict):
+    """Check one raw value against its field; return it in SI (tuples for arrays) or raise ``Bad``."""
     unit = S.unit_of(key)
     kind = f.kind
     if kind == "bool":
         if not isinstance(raw, bool):
-            raise _Bad(f"must be true or false, got {_describe(raw)}")
+            raise Bad(f"must be true or false, got {describe(raw)}")
         return raw
     if kind == "int":
         if isinstance(raw, bool) or not isinstance(raw, int):
-            raise _Bad(f"must be an integer, got {_describe(raw)}")
-        if not _in_range(f, raw):
-            raise _Bad(f"{_bounds_text(f, unit)}, got {raw!r}")
+            raise Bad(f"must be an integer, got {describe(raw)}")
+        if not f.admits(raw, f.unit.to_si):
+            raise Bad(f"{_bounds_text(f, unit)}, got {raw!r}")
         return raw
     if kind == "float":
-        return _number(f, raw, unit)
+        return number_value(f, raw, unit)
     if kind in ("str", "path"):
         if not isinstance(raw, str):
-            raise _Bad(f"must be a string, got {_describe(raw)}")
+            raise Bad(f"must be a string, got {describe(raw)}")
         if f.choices and raw not in f.choices:
-            raise _Bad(f"must be one of {', '.join(map(repr, f.choices))}, got {raw!r}")
+            raise Bad(f"must be one of {', '.join(map(repr, f.choices))}, got {raw!r}")
         if kind == "path":
             if not raw.strip():
-                raise _Bad("must be a file name, got ''")
+                raise Bad("must be a file name, got ''")
             p = Path(raw)
             p = (p if p.is_absolute() else Path(ctx["base_dir"]) / p).resolve()
             if not p.is_file():
-                raise _Bad(f"file not found: {raw!r} (looked for {p})")
+                raise Bad(f"file not found: {raw!r} (looked for {p})")
             return str(p)
         return raw
     if kind == "epoch":
         return _epoch(raw)[0]
     if not isinstance(raw, list):
-        raise _Bad(f"must be an array, got {_describe(raw)}")
+        raise Bad(f"must be an array, got {describe(raw)}")
     if kind == "strs":
         for j, x in enumerate(raw):
             if not isinstance(x, str):
-                raise _Bad(f"must be a string, got {_describe(x)}", j)
+                raise Bad(f"must be a string, got {describe(x)}", j)
             if f.choices and x not in f.choices:
-                raise _Bad(f"must be one of {', '.join(map(repr, f.choices))}, got {x!r}", j)
+                raise Bad(f"must be one of {', '.join(map(repr, f.choices))}, got {x!r}", j)
         return tuple(raw)
     if f.length is not None and len(raw) != f.length:
-        raise _Bad(f"must be an array of {f.length} numbers, got {len(raw)}")
-    return tuple(_number(f, x, unit, j) for j, x in enumerate(raw))
+        raise Bad(f"must be an array of {f.length} numbers, got {len(raw)}")
+    return tuple(number_value(f, x, unit, j) for j, x in enumerate(raw))
 
 
-def _default(f: S.Field, ctx: dict):
+def default(f: S.Field, ctx: dict):
     d = f.default
     if d is None:
         return None

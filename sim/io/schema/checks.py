@@ -21,27 +21,27 @@ MAX_ALTITUDE_KM = 1e6
 MAX_SHELL_TOTAL = 100_000
 
 
-def _propellant_below_mass(v: dict, ctx: dict) -> list:
+def propellant_below_mass(v: dict, ctx: dict) -> list:
     m, p = v.get("mass_kg"), v.get("propellant_kg")
     if m is not None and p is not None and not p < m:
         return [("propellant_kg", f"must be < mass_kg ({m:g} kg, the wet mass), got {p!r}")]
     return []
 
 
-def _zonals_need_j2(v: dict, ctx: dict) -> list:
+def zonals_need_j2(v: dict, ctx: dict) -> list:
     if v.get("j2") is False and (v.get("zonals_max_degree") or 2) > 2:
         return [("zonals_max_degree", f"needs j2 = true, got {v['zonals_max_degree']}")]
     return []
 
 
-def _cycle_range(v: dict, ctx: dict) -> list:
+def cycle_range(v: dict, ctx: dict) -> list:
     lo, hi = v.get("f107_min_sfu"), v.get("f107_max_sfu")
     if lo is not None and hi is not None and hi < lo:
         return [("f107_max_sfu", f"must be >= f107_min_sfu ({lo:g} sfu), got {hi!r}")]
     return []
 
 
-def _walker_geometry(v: dict, ctx: dict) -> list:
+def walker_geometry(v: dict, ctx: dict) -> list:
     total, planes, phasing = v.get("total"), v.get("planes"), v.get("phasing")
     out = []
     if total is not None and planes is not None and total % planes:
@@ -51,14 +51,14 @@ def _walker_geometry(v: dict, ctx: dict) -> list:
     return out
 
 
-def _nonempty_id(key: str) -> Callable:
+def nonempty_id(key: str) -> Callable:
     def check(v: dict, ctx: dict) -> list:
         s = v.get(key)
         return [(key, "must be a non-empty string")] if s is not None and not s.strip() else []
     return check
 
 
-def _satellite_orbit(v: dict, ctx: dict) -> list:
+def satellite_orbit(v: dict, ctx: dict) -> list:
     re_m = (ctx.get("force_model") or {}).get("re_m") or EARTH_RE_M
     floor_km = MIN_ALTITUDE_M / 1e3
     out = []
@@ -82,7 +82,7 @@ def _satellite_orbit(v: dict, ctx: dict) -> list:
     return out
 
 
-def _near_circular(v: dict, ctx: dict) -> list:
+def near_circular(v: dict, ctx: dict) -> list:
     """keepsim's mean elements are a near-circular theory: e < MAX_ECCENTRICITY (0.1) at the epoch."""
 
     key, e = None, None
@@ -93,7 +93,7 @@ def _near_circular(v: dict, ctx: dict) -> list:
     elif v.get("r_eci_m") is not None and v.get("v_eci_mps") is not None:
         mu = (ctx.get("force_model") or {}).get("mu_m3ps2") or EARTH_MU_M3PS2
         key, e = "v_eci_mps", osculating_eccentricity(v["r_eci_m"], v["v_eci_mps"], mu)
-    if e is not None and e >= MAX_ECCENTRICITY and not (key == "ex" and e >= 1.0):  # that one: _satellite_orbit
+    if e is not None and e >= MAX_ECCENTRICITY and not (key == "ex" and e >= 1.0):  # that one: satellite_orbit
         return [(key, f"eccentricity {e:.6g} is too large: keepsim's near-circular mean-element theory needs "
                       f"e < {MAX_ECCENTRICITY:g}" + (" (is the orbit bound?)" if e >= 1.0 else ""))]
     return []
@@ -109,7 +109,7 @@ def osculating_eccentricity(r_m, v_mps, mu_m3ps2: float) -> float:
     return math.sqrt(sum(((v2 - mu_m3ps2 / rn) * a - rv * b) ** 2 for a, b in zip(r, w, strict=True))) / mu_m3ps2
 
 
-def _at_most(*limits) -> Callable:
+def at_most(*limits) -> Callable:
     """A check of upper limits ``(si_key, max_si, factor, unit)`` (the message in ``si / factor`` ``unit``)."""
     def check(v: dict, ctx: dict) -> list:
         out = []
@@ -123,13 +123,13 @@ def _at_most(*limits) -> Callable:
     return check
 
 
-def _cartesian_osculating(v: dict, ctx: dict) -> list:
+def cartesian_osculating(v: dict, ctx: dict) -> list:
     if v.get("element_set") == "cartesian" and v.get("elements") == "mean":
         return [("elements", "Cartesian states are osculating: set elements = 'osculating' (or leave it out)")]
     return []
 
 
-def _run_span(v: dict, ctx: dict) -> list:
+def run_span(v: dict, ctx: dict) -> list:
     """At least 1 s, and the end inside the int64-nanosecond clock (datetime64[ns] ends 2262-04-11)."""
     d, epoch = v.get("duration_s"), v.get("epoch_utc")
     if d is None:
@@ -146,14 +146,14 @@ def _run_span(v: dict, ctx: dict) -> list:
     return []
 
 
-def _satellite_finish(v: dict, ctx: dict) -> None:
+def satellite_finish(v: dict, ctx: dict) -> None:
     if v.get("altitude_m") is not None:
         re_m = (ctx.get("force_model") or {}).get("re_m") or EARTH_RE_M
         v["a_m"] = re_m + v.pop("altitude_m")
     v.pop("altitude_m", None)
 
 
-def _infer_element_set(raw: dict) -> dict:
+def infer_element_set(raw: dict) -> dict:
     if isinstance(raw, dict) and "element_set" not in raw:
         keys = set(raw)
         if keys & {"r_eci_m", "r_eci_km", "v_eci_mps"}:
@@ -166,7 +166,7 @@ def _infer_element_set(raw: dict) -> dict:
     return raw
 
 
-def _policy_kind(v: dict, ctx: dict) -> list:
+def policy_kind(v: dict, ctx: dict) -> list:
     kind = v.get("kind")
     if kind is None:
         return []
@@ -177,19 +177,19 @@ def _policy_kind(v: dict, ctx: dict) -> list:
     return []
 
 
-def _outage_order(v: dict, ctx: dict) -> list:
+def outage_order(v: dict, ctx: dict) -> list:
     t0, t1 = v.get("start_s"), v.get("end_s")
     if t0 is not None and t1 is not None and not t1 > t0:
         return [("end_s", f"must be after start_days ({t0 / 86400.0:g} days), got {t1 / 86400.0:g} days")]
     return []
 
 
-def _sphere_replaces_box(v: dict, ctx: dict) -> None:
+def sphere_replaces_box(v: dict, ctx: dict) -> None:
     if v.get("sphere_radius_m") is not None:
         v["volume_rtn_m"] = None
 
 
-def _distinct_chief_deputy(v: dict, ctx: dict) -> list:
+def distinct_chief_deputy(v: dict, ctx: dict) -> list:
     if v.get("chief") is not None and v.get("chief") == v.get("deputy"):
         return [("deputy", f"must differ from chief, got {v['deputy']!r}")]
     return []
@@ -238,7 +238,7 @@ def _re_m(ctx: dict) -> float:
     return (ctx.get("force_model") or {}).get("re_m") or EARTH_RE_M
 
 
-def _shell_bias(v: dict, ctx: dict) -> list:
+def shell_bias(v: dict, ctx: dict) -> list:
     """A shell's biases against its circular orbits (inclination: Walker shells; sun-synchronous at the build)."""
     if v.get("altitude_m") is None:
         return []
@@ -246,7 +246,7 @@ def _shell_bias(v: dict, ctx: dict) -> list:
     return _bias_problems(v, re_m + v["altitude_m"], 0.0, 0.0, v.get("inclination_rad"), re_m)
 
 
-def _satellite_bias(v: dict, ctx: dict) -> list:
+def satellite_bias(v: dict, ctx: dict) -> list:
     """An explicit satellite's biases against its elements as given (Cartesian states: checked at the build)."""
     re_m = _re_m(ctx)
     a = v.get("a_m") if v.get("a_m") is not None else (None if v.get("altitude_m") is None else re_m + v["altitude_m"])
@@ -259,7 +259,7 @@ def _satellite_bias(v: dict, ctx: dict) -> list:
     return [] if a is None else _bias_problems(v, a, ex, ey, v.get("i_rad"), re_m)
 
 
-def _plane_bias(v: dict, ctx: dict) -> list:
+def plane_bias(v: dict, ctx: dict) -> list:
     """A [[plane_biases]] entry: its shell, plane and slot exist; its biases, over the shell's, stay in the domain.
 
     The domain is checked with the shell's values for the keys the entry leaves out (a slot's entry is not combined

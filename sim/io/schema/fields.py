@@ -32,26 +32,26 @@ from sim.io.schema.checks import (
     MAX_ALTITUDE_KM,
     MAX_SHELL_TOTAL,
     MIN_ALTITUDE_M,
-    _at_most,
-    _cartesian_osculating,
-    _cycle_range,
-    _distinct_chief_deputy,
-    _infer_element_set,
-    _near_circular,
-    _nonempty_id,
-    _outage_order,
-    _plane_bias,
-    _policy_kind,
-    _propellant_below_mass,
-    _run_span,
-    _satellite_bias,
-    _satellite_finish,
-    _satellite_orbit,
-    _shell_bias,
-    _sphere_replaces_box,
-    _walker_geometry,
-    _zonals_need_j2,
+    at_most,
+    cartesian_osculating,
+    cycle_range,
+    distinct_chief_deputy,
+    infer_element_set,
+    near_circular,
+    nonempty_id,
     osculating_eccentricity,
+    outage_order,
+    plane_bias,
+    policy_kind,
+    propellant_below_mass,
+    run_span,
+    satellite_bias,
+    satellite_finish,
+    satellite_orbit,
+    shell_bias,
+    sphere_replaces_box,
+    walker_geometry,
+    zonals_need_j2,
 )
 from sim.io.schema.types import KINDS, NO_UNIT, REQUIRED, UNITS, Field, Section, Unit, split_unit, unit_of
 
@@ -82,7 +82,7 @@ SCENARIO = Section("scenario", "Name, start epoch, span and random seed of the r
     F("duration_days", "float", "Simulated span.", REQUIRED, gt=0, le=100 * JULIAN_YEAR_S / 86400.0),
     F("seed", "int", "Seed of the run's random generator (spreads, injection errors, noise, faults).", 0,
       ge=0),
-), required=True, checks=(_nonempty_id("name"), _run_span))
+), required=True, checks=(nonempty_id("name"), run_span))
 
 FORCE_MODEL = Section("force_model", "Gravity, drag, atmosphere and the Earth constants.", (
     F("j2", "bool", "J2 zonal harmonic on.", True),
@@ -129,7 +129,7 @@ FORCE_MODEL = Section("force_model", "Gravity, drag, atmosphere and the Earth co
       "ephemerides, sim.forces.third_body): any of \"sun\", \"moon\".", (), choices=("sun", "moon")),
     F("srp", "bool", "Solar radiation pressure on (cannonball: cr and srp_area_m2 of each spacecraft, conical "
       "Earth shadow, sim.forces.srp).", False),
-), checks=(_zonals_need_j2, _cycle_range))
+), checks=(zonals_need_j2, cycle_range))
 
 
 def _bias_fields(default, tail: str = "") -> tuple[Field, ...]:
@@ -175,7 +175,7 @@ SPACECRAFT = Section("spacecraft", "Defaults for every satellite (each may be ov
     F("injection_sigma_e", "float", "Injection error, eccentricity vector components (1 sigma).", 0.0,
       ge=0, lt=1),
 ) + _bias_fields(0.0), required=True,
-    checks=(_propellant_below_mass, _at_most(("drag_area_m2", 1e6, 1.0, "m^2"),)))
+    checks=(propellant_below_mass, at_most(("drag_area_m2", 1e6, 1.0, "m^2"),)))
 
 SHELLS = Section("shells", "Generated constellations: Walker delta/star i:T/P/F shells, sun-synchronous "
                  "shells.", (
@@ -193,8 +193,8 @@ SHELLS = Section("shells", "Generated constellations: Walker delta/star i:T/P/F 
     F("alpha0_deg", "float", "Mean argument of latitude of the first slot of the first plane.", 0.0,
       ge=-360, le=360, when=_WALKER),
     F("id_prefix", "str", "Prefix of the generated satellite ids (default: from the shell's index)."),
-), array=True, inherit="spacecraft", checks=(_walker_geometry, _nonempty_id("id_prefix"), _at_most(
-    ("total", MAX_SHELL_TOTAL, 1, ""), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")), _shell_bias))
+), array=True, inherit="spacecraft", checks=(walker_geometry, nonempty_id("id_prefix"), at_most(
+    ("total", MAX_SHELL_TOTAL, 1, ""), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")), shell_bias))
 
 PLANE_BIASES = Section("plane_biases", "Injection biases of one plane (or one slot) of a shell, a plane placed by its "
                        "own launch: each key given replaces the shell's value there, a slot's entry its plane's.", (
@@ -203,7 +203,7 @@ PLANE_BIASES = Section("plane_biases", "Injection biases of one plane (or one sl
       ge=1),
     F("slot", "int", "Only this slot of the plane, counted from 1 (the S number of the ids; absent: the whole "
       "plane).", None, ge=1),
-) + _bias_fields(None, " (absent: the shell's)"), array=True, checks=(_plane_bias,))
+) + _bias_fields(None, " (absent: the shell's)"), array=True, checks=(plane_bias,))
 
 SATELLITES = Section("satellites", "Explicit satellites in Keplerian, nonsingular or Cartesian elements.", (
     F("id", "str", "Satellite id, unique in the scenario.", REQUIRED),
@@ -226,11 +226,11 @@ SATELLITES = Section("satellites", "Explicit satellites in Keplerian, nonsingula
     F("v_eci_mps", "floats", "Velocity in the inertial frame.", REQUIRED, length=3, when=_CART),
 ), array=True, inherit="spacecraft",
     one_of=((("a_km", "altitude_km"), True), (("mean_anomaly_deg", "true_anomaly_deg"), True)),
-    checks=(_nonempty_id("id"), _satellite_orbit, _near_circular, _cartesian_osculating,
-            _at_most(("a_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km"), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")),
-            _satellite_bias),
-    prepare=_infer_element_set,
-    finish=_satellite_finish)
+    checks=(nonempty_id("id"), satellite_orbit, near_circular, cartesian_osculating,
+            at_most(("a_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km"), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")),
+            satellite_bias),
+    prepare=infer_element_set,
+    finish=satellite_finish)
 
 IMPORTS = Section("imports", "Satellites read from a TLE/3LE, CCSDS OMM or OEM file (Cartesian states at the "
                   "epoch, see sim.io.imports).", (
@@ -240,13 +240,13 @@ IMPORTS = Section("imports", "Satellites read from a TLE/3LE, CCSDS OMM or OEM f
       "epoch is a relabelling: that state starts the run at the scenario epoch."),
     F("objects", "strs", "Names or catalogue numbers/object ids to import (default: every object)."),
     F("id_prefix", "str", "Prefix of the satellite ids (id = prefix-name; default: the object names)."),
-), array=True, inherit="spacecraft", checks=(_nonempty_id("id_prefix"),))
+), array=True, inherit="spacecraft", checks=(nonempty_id("id_prefix"),))
 
 POLICY = Section("policy", "The keeping policy that runs, and the sub-tables [policy.<name>] of any number "
                  "of policies.", (
     F("kind", "str", "Policy that runs: a registered name, 'module:Class', or 'none' (free drift).", "none"),
     F("check_interval_s", "float", "Cadence of the policy checks (engine).", 86400.0, ge=1),
-), open_tables=True, checks=(_policy_kind,))
+), open_tables=True, checks=(policy_kind,))
 
 OUTPUT = Section("output", "What is recorded.", (
     F("sample_step_s", "float", "Step of the sampled state tables.", 3600.0, ge=1),
@@ -281,7 +281,7 @@ FAULTS = Section("faults", "Injected faults.", (
     F("value_deg", "float", "Pointing error of every burn.", REQUIRED, ge=0, le=180,
       when=(("kind", ("pointing_error",)),)),
 ), array=True, one_of=((("t_days", "probability"), True),),
-    checks=(_outage_order, _nonempty_id("sat_id")))
+    checks=(outage_order, nonempty_id("sat_id")))
 
 REENTRY = Section("reentry", "When a satellite counts as re-entered.", (
     F("altitude_floor_km", "float", "Altitude below which a satellite is re-entered.", 120.0, gt=0, lt=1000),
@@ -315,7 +315,7 @@ SCREENING = Section("screening", "Conjunction screening and collision probabilit
     F("avoidance_window_orbits", "float", "Span of candidate avoidance burn times before the latest one.", 2.0,
       gt=0, le=50),
     F("max_avoidance_dv_mps", "float", "Largest avoidance impulse per burn and component.", 1.0, gt=0),
-), one_of=((("volume_rtn_km", "sphere_radius_km"), False),), finish=_sphere_replaces_box)
+), one_of=((("volume_rtn_km", "sphere_radius_km"), False),), finish=sphere_replaces_box)
 
 FORMATION = Section("formation", "A chief/deputy formation and its relative-orbit targets.", (
     F("chief", "str", "Id of the chief satellite.", REQUIRED),
@@ -325,7 +325,7 @@ FORMATION = Section("formation", "A chief/deputy formation and its relative-orbi
     F("phase_deg", "float", "Angle between the relative e and i vectors (0: parallel, safe helix).", 0.0),
     F("along_track_m", "float", "Target mean along-track separation.", 0.0),
     F("min_rn_separation_m", "float", "Smallest radial/normal separation allowed.", 0.0, ge=0),
-), checks=(_distinct_chief_deputy,))
+), checks=(distinct_chief_deputy,))
 
 #: Every section, in processing order (later sections may read earlier ones through ``ctx``).
 SECTIONS: tuple[Section, ...] = (SCENARIO, FORCE_MODEL, SPACECRAFT, SHELLS, PLANE_BIASES, SATELLITES, IMPORTS, POLICY,

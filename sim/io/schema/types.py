@@ -1,8 +1,12 @@
-"""Building blocks of the declared scenario format: key-name unit suffixes, :class:`Field`, :class:`Section`.
+"""Building blocks of every declared input format: key-name unit suffixes, :class:`Field`, :class:`Section`.
 
-A :class:`Field` is one key (its type, unit suffix, range, default and doc); a :class:`Section` is one
-TOML table of fields with its cross-field *checks* (``check(v, ctx) -> [(si_key, message)]``, see
-:mod:`sim.io.schema.fields`). The tables themselves are declared in :mod:`sim.io.schema.fields`.
+:data:`UNITS` is keepsim's one unit table (key suffix -> SI twin, factor, label): the scenario, the policy
+tables (:class:`policies.base.Param`), the sweep's ``--vary`` keys, the propagate JSON, the Pc and revisit
+cases read their units from it. A :class:`Field` is one key (its type, unit suffix, range, default and doc); a
+:class:`Section` is one table of fields with its cross-field *checks* (``check(v, ctx) -> [(si_key, message)]``,
+see :mod:`sim.io.schema.fields`). The scenario's tables are declared in :mod:`sim.io.schema.fields`, the other
+inputs' next to their readers (:mod:`sim.io.propagate_input`, :mod:`sim.conjunction.pc.case`,
+:mod:`sim.jobs.revisit`).
 """
 
 from __future__ import annotations
@@ -101,6 +105,12 @@ class Field:
         """The key under which the SI value is stored (``altitude_m``)."""
         base, suffix = split_unit(self.key)
         return f"{base}_{UNITS[suffix].si}" if suffix else self.key
+
+    def admits(self, x: float, to_si: float = 1.0) -> bool:
+        """Whether ``x`` is within the bounds: ``x`` in the declared unit (``to_si = 1``) or in SI
+        (``to_si = self.unit.to_si``, the factor the bounds are scaled by)."""
+        return ((self.gt is None or x > self.gt * to_si) and (self.ge is None or x >= self.ge * to_si)
+                and (self.lt is None or x < self.lt * to_si) and (self.le is None or x <= self.le * to_si))
 
     @property
     def input_keys(self) -> tuple[str, ...]:

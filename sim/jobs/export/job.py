@@ -46,7 +46,7 @@ date), and TLE/OMM imports enter keepsim without rotation for the same reason (:
 OEM and OPM therefore say ``REF_FRAME = TEME`` by default, with the states exactly as simulated (Orekit:
 ``FramesFactory.getTEME()``; GMAT: a TEME coordinate system). ``--frame EME2000`` rotates them with
 IAU-76 precession and truncated IAU-80 nutation of the scenario epoch (keepsim's frame is TEME *of the
-epoch*, held fixed over the run: :func:`sim.io.imports.eme2000_to_teme_matrix`, ~2 m at LEO radius). A TEME
+epoch*, held fixed over the run: :func:`sim.kernels.rotations.eme2000_to_teme_matrix`, ~2 m at LEO radius). A TEME
 OEM says ``REF_FRAME_EPOCH`` = the scenario epoch; readers that take TEME as a frame of date (Orekit) are
 exact only near it, as the axes of date move ~0.14 arcsec a day (~5 m a day at LEO radius): use EME2000 for
 long runs. Times are UTC.
@@ -67,14 +67,15 @@ from typing import TYPE_CHECKING
 from sim.core.errors import KeepsimError
 from sim.core.time import parse_epoch_utc
 from sim.io.ccsds import Oem, OemSegment, Opm, OpmManeuver, format_ccsds_time, format_oem, format_opm
-from sim.io.imports import eme2000_to_teme_matrix
+from sim.jobs.arguments import DEFAULT_TOLERANCE_M, FRAMES
 from sim.jobs.export.oem import accurate_arc, arc_nodes, burn_impulses, propagate_gravity, thin_arc
+from sim.kernels.rotations import eme2000_to_teme_matrix
 from sim.record.parquet import read_table
 
 if TYPE_CHECKING:  # numpy is imported where used: building the CLI parser stays light
     import numpy as np
 
-__all__ = ["CSV_COLUMNS", "add_export_arguments", "export_main", "export_run", "oem_segments", "opm_documents",
+__all__ = ["CSV_COLUMNS", "export_main", "export_run", "oem_segments", "opm_documents",
            "safe_file_stem"]
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")
@@ -83,28 +84,6 @@ CSV_COLUMNS = ("sat_id", "epoch_utc", "t_s", "t_ns", "type", "kind", "policy", "
                "mass_before_kg", "mass_after_kg", "delta_mass_kg")
 _MAN_NEED = ("t_ns", "sat_id", "dv_r_mps", "dv_t_mps", "dv_n_mps", "dv_mps", "duration_s", "status",
              "mass_before_kg", "mass_after_kg")
-FRAMES = ("TEME", "EME2000")
-DEFAULT_TOLERANCE_M = 1.0  # sim.jobs.export.oem.DEFAULT_TOLERANCE_M (kept here: building the CLI parser stays light)
-
-
-def add_export_arguments(parser) -> None:
-    """Add the ``keepsim export`` arguments to an ``argparse`` (sub)parser."""
-    parser.add_argument("dir", help="run directory written by 'keepsim run' (finished or interrupted)")
-    parser.add_argument("--oem", metavar="OUTDIR", help="write one CCSDS OEM (KVN) per satellite: OUTDIR/<id>.oem")
-    parser.add_argument("--opm", metavar="OUTDIR",
-                        help="write one CCSDS OPM per satellite (state at the first sample + MANEUVER blocks)")
-    parser.add_argument("--csv", metavar="FILE", help="write every manoeuvre as one CSV row (columns: see docs)")
-    parser.add_argument("--frame", choices=FRAMES, default="TEME",
-                        help="REF_FRAME of OEM/OPM states (default: TEME, keepsim's inertial frame, unrotated)")
-    parser.add_argument("--no-split", action="store_true",
-                        help="one OEM segment per satellite (default: a new segment at every impulsive burn)")
-    parser.add_argument("--interp-tolerance-m", type=float, default=DEFAULT_TOLERANCE_M, metavar="M",
-                        help="OEM: Hermite interpolation between nodes must stay within M metres of the run's "
-                             f"trajectory, or the export is refused (default: {DEFAULT_TOLERANCE_M:g} m)")
-    parser.add_argument("--step", type=float, metavar="S",
-                        help="OEM: keep samples S seconds apart (a multiple of the run's sample step; default: all)")
-
-
 def export_main(args) -> int:
     """CLI entry: ``args.dir``, ``args.oem``, ``args.opm``, ``args.csv``, ``args.frame``, ``args.no_split``."""
     written = export_run(args.dir, oem_dir=args.oem, opm_dir=args.opm, csv_path=args.csv,

@@ -1,8 +1,9 @@
-"""sim.jobs.sweep."""
+"""Monte Carlo sweeps on Dask: the sweep spec (:mod:`.spec`), one task per (sample, policy) with deterministic
+keys and seeds (:mod:`.job`), and the result table and plots (:mod:`.table`). Import from here."""
 
 from __future__ import annotations
 
-from sim.jobs.sweep.job import add_sweep_arguments, dask_client, format_summary, plan_sweep, run_sweep
+from sim.jobs.sweep.job import dask_client, format_summary, plan_sweep, run_sweep, sweep_main
 from sim.jobs.sweep.spec import DISTRIBUTIONS, bind, draw, parse_varies, parse_vary, run_seed, variant
 from sim.jobs.sweep.table import NONDETERMINISTIC, PERCENTILES
 
@@ -10,7 +11,6 @@ __all__ = [
     "DISTRIBUTIONS",
     "NONDETERMINISTIC",
     "PERCENTILES",
-    "add_sweep_arguments",
     "bind",
     "dask_client",
     "draw",
@@ -20,5 +20,6 @@ __all__ = [
     "plan_sweep",
     "run_seed",
     "run_sweep",
+    "sweep_main",
     "variant",
 ]

@@ -44,6 +44,7 @@ from policies.base import validate_policy_table
 from sim.core.errors import ConfigError, KeepsimError, ScenarioError
 from sim.engine import fingerprint
 from sim.io.scenario import apply_overrides, load_scenario_text
+from sim.jobs.arguments import DEFAULT_POLICIES
 from sim.jobs.progress import Progress
 from sim.jobs.run import load_run_scenario, run, toml_safe
 from sim.jobs.sweep.spec import bind, draw, parse_varies, run_seed, variant
@@ -59,25 +60,6 @@ from sim.jobs.sweep.table import (
     write_summary,
 )
 from sim.jobs.sweep.table import write_table as _write_table
-
-DEFAULT_POLICIES = ("absolute", "relative")
-DIST_HELP = """\
---vary KEY=DIST (repeatable): draw scenario value KEY from DIST for every sample.
-  KEY   a scenario key as written in the file, with its section and unit suffix; the value is in that
-        unit: spacecraft.ballistic_spread_frac, spacecraft.injection_sigma_a_m,
-        spacecraft.injection_sigma_u_deg, execution_errors.magnitude_sigma_frac,
-        execution_errors.pointing_sigma_deg, force_model.f107_sfu, force_model.rho0_kgpm3,
-        shells[0].altitude_km (no index: every shell), spacecraft.injection_bias_i_deg (a launch-batch
-        offset), plane_biases[0].injection_bias_a_m, policy.absolute.along_track_box_km, ...
-        [spacecraft] keys also change the shells and satellites that inherit them.
-        Shortcuts (NRLMSIS): solar_level_sfu (F10.7 and F10.7A together, solar_activity = "constant"),
-        solar_cycle_phase (fraction of a cycle at the epoch, 0 = minimum, 0.5 = maximum;
-        solar_activity = "cycle").
-  DIST  uniform(lo,hi) | normal(mu,sigma) | loguniform(lo,hi) | choice(a,b,...) | const(x)
-Both policies of a sample run with the same values and the same seed (derived from --seed and the
-sample index). Example: --vary "spacecraft.ballistic_spread_frac=uniform(0.02,0.1)" --vary
-"solar_level_sfu=loguniform(70,250)".
-"""
 
 
 class SweepFailed(KeepsimError):
@@ -390,34 +372,6 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
 
 
 # -- command line -------------------------------------------------------------------------------------------
-def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Declare the ``keepsim sweep`` options on ``parser`` (its description and epilog too)."""
-    parser.description = ("Run N seeded variants of SCENARIO.toml per policy on Dask distributed and write one\n"
-                          "Parquet row per run, a summary (P50/P90/P99 of dv per satellite per year per policy)\n"
-                          "and a plot to DIR. An interrupted sweep continues with the same command.")
-    parser.epilog = DIST_HELP
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.add_argument("scenario", help="scenario TOML file")
-    parser.add_argument("--samples", type=int, required=True, metavar="N",
-                        help="number of samples N (runs: N per policy)")
-    parser.add_argument("--vary", action="append", default=[], metavar="KEY=DIST",
-                        help="draw scenario value KEY from DIST per sample (repeatable; see below)")
-    parser.add_argument("--policies", default=",".join(DEFAULT_POLICIES),
-                        help="comma-separated policy kinds (default: absolute,relative)")
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="output directory (an existing sweep there is continued)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use a running Dask scheduler")
-    where.add_argument("--workers", type=int, default=2, metavar="K",
-                       help="worker processes of the local cluster (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="sweep seed (default 0)")
-    parser.add_argument("--years", type=float, help="override the scenario duration, years")
-    parser.add_argument("--keep-runs", action="store_true", help="keep each run's directory under DIR/run_dirs/")
-    parser.add_argument("--retries", type=int, default=2, help="reruns of a task that raised (default 2)")
-    parser.set_defaults(func=sweep_main)
-    return parser
-
-
 def format_summary(doc: dict) -> str:
     """The lines ``keepsim sweep`` prints: the percentiles per policy and the paired differences."""
     lines = [f"{doc['scenario']}: {doc['samples']} samples x {len(doc['policies_run'])} policies = "

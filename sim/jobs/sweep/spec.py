@@ -219,11 +219,6 @@ class Bound:
     unit_label: str
 
 
-def _in_range(f: S.Field, x: float) -> bool:
-    return ((f.gt is None or x > f.gt) and (f.ge is None or x >= f.ge)
-            and (f.lt is None or x < f.lt) and (f.le is None or x <= f.le))
-
-
 def _range_text(f: S.Field, scale: float, label: str) -> str:
     parts = [f"{op} {_fmt(b * scale)}" for op, b in ((">", f.gt), (">=", f.ge), ("<", f.lt), ("<=", f.le))
              if b is not None]
@@ -257,7 +252,7 @@ def check_value(b: Bound, value, what: str):
         if not lo < value <= hi:
             raise _bad(v.text, f"{what} {_fmt(value)}: {v.key} must be in ({lo:g}, {hi:g}] (sfu)")
         return float(value)
-    if f is not None and not _in_range(f, value * b.to_si / f.unit.to_si):
+    if f is not None and not f.admits(value * b.to_si / f.unit.to_si):
         scale = f.unit.to_si / b.to_si
         raise _bad(v.text, f"{what} {_fmt(value)} ({b.unit_label or 'no unit'}): {v.key} "
                            f"{_range_text(f, scale, b.unit_label)}")

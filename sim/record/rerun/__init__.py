@@ -1,11 +1,13 @@
 """Rerun recorder: a run's tables as a Rerun 0.41 recording (an ``.rrd`` file or a live viewer).
 
-This module holds no code: it re-exports the Rerun recorder's names from the modules that hold them,
-``rerun_schema`` (table columns, :class:`RecordingMeta`), ``rerun_colours`` (plane colours),
-``rerun_blueprint`` (viewer layout), ``rerun_recorder`` (:class:`RerunRecorder`, :func:`write_rrd`) and
-``rerun_read`` (:func:`read_rrd`), all in ``sim.record``; in ``sim``, only these (all but
-``rerun_colours``) import ``rerun``. Everything is sent with the columnar API (``send_columns``): one call
-per entity and flush, never one call per sample.
+This face is the family's only entry (import from ``sim.record.rerun``, never from its modules; the jobs
+load it lazily, since ``rerun`` is heavy and needed only with ``--rrd``/``--spawn`` or a replay). The
+modules: :mod:`.schema` (table columns, :class:`RecordingMeta`), :mod:`.colours` (plane colours),
+:mod:`.blueprint` (viewer layout), :mod:`.dense` (the dense track between samples, numpy only),
+:mod:`.recorder` (:class:`RerunRecorder`, :func:`write_rrd`, the viewer's address :func:`find_viewer`,
+:func:`check_bind`) and :mod:`.read` (:func:`read_rrd`); they are the only modules of keepsim that import
+``rerun``. Everything is sent with the columnar API (``send_columns``): one call per entity and flush, never
+one call per sample.
 
 Entity layout (``<sat>``, ``<chief>``, ``<deputy>``: satellite ids, escaped as entity-path parts)
 -------------------------------------------------------------------------------------------------
@@ -55,7 +57,6 @@ orbit normals (RAAN, inclination) at first sight agree within ``PLANE_TOLERANCE_
 
 from __future__ import annotations
 
-from sim.record.rerun.blueprint import build_blueprint
 from sim.record.rerun.colours import plane_rgba
 from sim.record.rerun.dense import BYTES_PER_POINT_BUDGET, dense_plan, dense_track
 from sim.record.rerun.read import read_rrd
@@ -66,7 +67,6 @@ __all__ = [
     "BYTES_PER_POINT_BUDGET",
     "RecordingMeta",
     "RerunRecorder",
-    "build_blueprint",
     "check_bind",
     "dense_plan",
     "dense_track",

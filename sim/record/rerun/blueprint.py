@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import rerun as rr
 import rerun.blueprint as rrb
 
-from sim.record.rerun.schema import TIMELINE, _part, dev_title
+from sim.record.rerun.schema import TIMELINE, dev_title, entity_part
 
 __all__ = ["LAYOUTS", "build_blueprint"]
 
@@ -84,14 +84,14 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
                                "the last orbit", time_ranges=_trail(trail_s), background=[8, 10, 20],
                                visual_bounds=rrb.VisualBounds2D(x_range=[-205.0, 185.0], y_range=[-95.0, 108.0]))
     keys = [c[4:] if c.startswith("dev_") else c for c in focus_devs]
-    focus_tabs = [_series(f"plots/focus/{_part(k)}", f"{focus}: {dev_title(c)}"
+    focus_tabs = [_series(f"plots/focus/{entity_part(k)}", f"{focus}: {dev_title(c)}"
                           + (", with its box limits" if k in boxed else ""), legend=k in boxed)
                   for c, k in zip(focus_devs, keys, strict=True)]
     family_tabs = [_series(f"plots/{f}", _FAMILY_TITLES[f]) for f in families
                    if f in _FAMILY_TITLES and f != "burn_dv"]
     if with_burns:
         family_tabs.append(_series("plots/burn_dv", _FAMILY_TITLES["burn_dv"]))
-    dev_tabs = [_series(f"plots/dev/{_part(c[4:])}", f"All satellites: {dev_title(c)}") for c in dev_columns]
+    dev_tabs = [_series(f"plots/dev/{entity_part(c[4:])}", f"All satellites: {dev_title(c)}") for c in dev_columns]
     log = rrb.TextLogView(origin="log", name="Manoeuvres and events")
     if layout == "ground_track":
         body = rrb.Vertical(ground, *(focus_tabs[:1] or family_tabs[:1]), row_shares=[3.0, 2.0])

@@ -29,7 +29,7 @@ def plane_rgba(plane: int) -> int:
     return (round(r * 255) << 24) | (round(g * 255) << 16) | (round(b * 255) << 8) | 0xFF
 
 
-def _plane_angles_deg(r_m: np.ndarray, v_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def plane_angles_deg(r_m: np.ndarray, v_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RAAN and inclination of the orbit normal ``h = r x v``; ``r, v`` are ``(n, 3)``; degrees ``(n,)``.
 
     ``i = acos(h_z / |h|)``, ``raan = atan2(h_x, -h_y)`` (Vallado, *Fundamentals of Astrodynamics and
@@ -42,7 +42,7 @@ def _plane_angles_deg(r_m: np.ndarray, v_mps: np.ndarray) -> tuple[np.ndarray, n
     return np.where(inc < EQUATORIAL_INC_DEG, 0.0, raan), inc
 
 
-class _PlaneBook:
+class PlaneBook:
     """Numbers planes in order of first sight; a satellite joins the first plane within tolerance."""
 
     def __init__(self) -> None:

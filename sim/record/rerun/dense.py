@@ -3,9 +3,9 @@
 The samples table is written every ``sample_step_s`` (an hour by default): straight chords between those
 points cut through the globe. The viewer gets positions every ``step_s`` (60 s by default) made from the
 osculating states at the two samples around each instant: each sample's state is turned into Keplerian
-elements, moved with Keplerian motion plus the first-order J2 secular rates (:func:`sim.kernels.roe.
-j2_secular_rates_radps`), forward from the sample before
-and backward from the sample after; the two positions are blended with a smooth weight that is 1 at the
+elements, moved with Keplerian motion plus the first-order J2 secular rates
+(:func:`sim.kernels.secular.j2_secular_rates_radps`), forward from the sample before and backward from the
+sample after; the two positions are blended with a smooth weight that is 1 at the
 earlier sample and 0 at the later one. The dense track therefore passes exactly through every sample, and
 a burn between two samples shows as a smooth bend instead of a jump.
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from sim.core.constants import DEFAULT_EARTH, EarthModel
 from sim.kernels.elements import cartesian_to_keplerian, keplerian_to_cartesian
-from sim.kernels.roe import j2_secular_rates_radps
+from sim.kernels.secular import j2_secular_rates_radps
 
 __all__ = ["BYTES_PER_POINT_BUDGET", "DEFAULT_DENSE_STEP_S", "MAX_DENSE_POINTS", "MAX_DENSE_STEP_S", "dense_plan",
            "dense_track", "lon_lat_deg"]

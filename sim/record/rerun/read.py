@@ -15,7 +15,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from sim.core.time import parse_epoch_utc
-from sim.record.rerun.schema import _VALUE_NAMES, PROPERTY_NAME, TIMELINE
+from sim.record.rerun.schema import PROPERTY_NAME, TIMELINE, VALUE_NAMES
 
 __all__ = ["read_rrd"]
 
@@ -85,7 +85,7 @@ def _decode(parts: list[str], b: pa.RecordBatch, t_ns: np.ndarray) -> tuple[str,
         family, key = "/".join(parts[1:1 + depth]), parts[1 + depth:]
         ids = ({"chief": key[0], "deputy": key[1]} if parts[1] == "formation" else
                {"line": key[0]} if parts[1] == "focus" else {"sat_id": key[0]})
-        value = _VALUE_NAMES.get(family, "dev_" + family[4:] if parts[1] == "dev" else "value")
+        value = VALUE_NAMES.get(family, "dev_" + family[4:] if parts[1] == "dev" else "value")
         return family, {"t_ns": _times(t_ns, b, "Scalars:scalars"), **ids,
                         value: _items(b, "Scalars:scalars")}
     if head == "log" and "TextLog:text" in names:

@@ -34,8 +34,8 @@ from sim.record.rerun.colours import (
     INACTIVE_RGBA,
     LIMIT_RGBA,
     SEPARATION_RGBA,
-    _plane_angles_deg,
-    _PlaneBook,
+    PlaneBook,
+    plane_angles_deg,
     plane_rgba,
 )
 from sim.record.rerun.dense import dense_plan, dense_track, lon_lat_deg
@@ -53,11 +53,11 @@ from sim.record.rerun.schema import (
     SAMPLE_COLUMNS,
     TIMELINE,
     RecordingMeta,
-    _check_ids,
-    _part,
-    _plotted_columns,
-    _require,
+    check_ids,
     dev_title,
+    entity_part,
+    plotted_columns,
+    require,
 )
 
 __all__ = ["RerunRecorder", "check_bind", "find_viewer", "spawn_viewer", "write_rrd"]
@@ -251,7 +251,7 @@ class RerunRecorder:
         self._rec: rr.RecordingStream | None = None
         self._buffer: list[pd.DataFrame] = []
         self._buffered = 0
-        self._planes = _PlaneBook()
+        self._planes = PlaneBook()
         self._colour: dict[str, int] = {}
         self._tails: dict[str, np.ndarray] = {}
         self._last: dict[str, tuple] = {}
@@ -346,8 +346,8 @@ class RerunRecorder:
         """Send what a :class:`sim.record.parquet.ParquetRecorder` has written since the last call.
 
         Reads its part files ``<table>-<seq>.parquet`` in ``tables.parts_dir`` that this recorder has not
-        sent yet (samples, manoeuvres, events), sends them and flushes. Parts removed by its
-        ``remove_parts()`` are no longer seen: call this after its last ``flush()`` and before ``remove_parts()``.
+        sent yet (samples, manoeuvres, events), sends them and flushes. Parts removed when the run's final tables
+        are committed are no longer seen: call this after its last ``flush()`` and before that commit.
         """
         self._live()
         sent = self._parts_sent
@@ -395,8 +395,8 @@ class RerunRecorder:
         """Buffer a chunk of the samples table: ``SAMPLE_COLUMNS`` and optionally ``along_track_dev_m``,
         ``dev_*`` and ``plane`` (int); positions in m (sent in km)."""
         self._live()
-        _require(df, SAMPLE_COLUMNS, "samples")
-        _check_ids(df, ("sat_id",), "samples")
+        require(df, SAMPLE_COLUMNS, "samples")
+        check_ids(df, ("sat_id",), "samples")
         if pd.api.types.is_numeric_dtype(df["status"]):
             raise ValueError("samples.status: expected status names ('active', 'reentered', ...), got "
                              f"numbers ({df['status'].iloc[0]!r}, ...); map the codes to names first")
@@ -411,14 +411,14 @@ class RerunRecorder:
         t_ns = df["t_ns"].to_numpy(np.int64)[order]
         states = df[["x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps"]].to_numpy(float)[order]
         active = (df["status"] == "active").to_numpy(bool)[order]
-        families, devs = _plotted_columns(df.columns)
+        families, devs = plotted_columns(df.columns)
         values = [(fam, df[c].to_numpy(float)[order] * scale) for c, fam, scale in families]
         if self._announce(df, order, bounds, sats):
             self._resend_blueprint()
-        values += [(f"dev/{_part(c[4:])}", df[c].to_numpy(float)[order]) for c in devs]
+        values += [(f"dev/{entity_part(c[4:])}", df[c].to_numpy(float)[order]) for c in devs]
         self._colour_new(order[bounds[:-1]], df, sats)
         for sid, a, b in zip(sats, bounds[:-1], bounds[1:], strict=True):
-            part, rgba, t = _part(sid), self._colour[sid], t_ns[a:b]
+            part, rgba, t = entity_part(sid), self._colour[sid], t_ns[a:b]
             self._send_track(sid, part, rgba, t, states[a:b], active[a:b])
             for fam, v in values:
                 self._scalar(f"plots/{fam}/{part}", t, v[a:b], rgba, sid)
@@ -428,7 +428,7 @@ class RerunRecorder:
     def _announce(self, df: pd.DataFrame, order: np.ndarray, bounds: np.ndarray, sats: np.ndarray) -> bool:
         """Note the plot families, deviation columns and focus deviations that ``df`` brings; True if the
         blueprint must change."""
-        families, devs = _plotted_columns(df.columns)
+        families, devs = plotted_columns(df.columns)
         fams = [f for _, f, _ in families if f not in self._families]
         new_devs = [c for c in devs if c not in self._dev_columns]
         if self._focus is None and len(sats):
@@ -524,7 +524,7 @@ class RerunRecorder:
             if c not in df.columns:
                 continue
             key = c[4:] if c.startswith("dev_") else c
-            base = f"plots/focus/{_part(key)}"
+            base = f"plots/focus/{entity_part(key)}"
             self._scalar(f"{base}/value", t, df[c].to_numpy(float)[rows], _VALUE_RGBA, dev_title(c), width=2.0)
             limit = boxes.get(key)
             if limit is not None:
@@ -557,7 +557,7 @@ class RerunRecorder:
                 th = gmst_rad(self._epoch, t_d[idx] / 1e9)
                 c, sn = np.cos(th), np.sin(th)
                 p = np.stack([c * p[:, 0] + sn * p[:, 1], -sn * p[:, 0] + c * p[:, 1], p[:, 2]], axis=1)
-            part = _part(sid)
+            part = entity_part(sid)
             if f"fleet/{part}/burns" not in self._series:
                 self._series.add(f"fleet/{part}/burns")
                 self._rec.log(f"fleet/{part}/burns", rr.Points3D.from_fields(colors=[BURN_RGBA],
@@ -587,14 +587,14 @@ class RerunRecorder:
             good = (np.isfinite(r).all(1) & np.isfinite(v).all(1)
                     & (np.linalg.norm(np.cross(r, v), axis=1) > 0))
             planes = np.zeros(len(rows), dtype=np.int64)
-            planes[good] = self._planes.assign(*_plane_angles_deg(r[good], v[good]))
+            planes[good] = self._planes.assign(*plane_angles_deg(r[good], v[good]))
         self._colour.update({sid: plane_rgba(p) for sid, p in zip(sats, planes, strict=True)})
 
     # -- text logs ---------------------------------------------------------------------------------------
     def on_manoeuvres(self, df: pd.DataFrame) -> None:
         """Log each burn (``MANOEUVRE_COLUMNS``) at its time under ``log/manoeuvres``."""
         self._live()
-        _require(df, MANOEUVRE_COLUMNS, "manoeuvres")
+        require(df, MANOEUVRE_COLUMNS, "manoeuvres")
         if not len(df):
             return
         df = df.sort_values("t_ns", kind="stable")
@@ -612,7 +612,7 @@ class RerunRecorder:
     def on_events(self, df: pd.DataFrame) -> None:
         """Log each event (``EVENT_COLUMNS``, optional ``level``) at its time under ``log/events``."""
         self._live()
-        _require(df, EVENT_COLUMNS, "events")
+        require(df, EVENT_COLUMNS, "events")
         if not len(df):
             return
         df = df.sort_values("t_ns", kind="stable")
@@ -667,8 +667,8 @@ class RerunRecorder:
         ``dense_rtn`` (``t_ns, chief, deputy, r_rtn_r_m, r_rtn_t_m, r_rtn_n_m``), when given, replaces the
         table's RTN positions in the RTN view (a trail of ``formation_trail_samples`` of its points)."""
         self._live()
-        _require(df, FORMATION_COLUMNS, "formation")
-        _check_ids(df, ("chief", "deputy"), "formation")
+        require(df, FORMATION_COLUMNS, "formation")
+        check_ids(df, ("chief", "deputy"), "formation")
         if not len(df):
             return
         new_pairs = [p for p in df[["chief", "deputy"]].astype(str).drop_duplicates().itertuples(index=False, name=None)
@@ -691,7 +691,7 @@ class RerunRecorder:
         order, bounds, pairs = _grouping(df["chief"].astype(str) + "\0" + df["deputy"].astype(str), t_ns)
         for key, a, b in zip(pairs, bounds[:-1], bounds[1:], strict=True):
             g, (chief, deputy) = order[a:b], key.split("\0")
-            pair, t = f"{_part(chief)}/{_part(deputy)}", t_ns[g]
+            pair, t = f"{entity_part(chief)}/{entity_part(deputy)}", t_ns[g]
             t_p, p_rtn = t, rtn[g]
             if dense_rtn is not None:
                 d = dense_rtn[(dense_rtn["chief"] == chief) & (dense_rtn["deputy"] == deputy)]
@@ -753,11 +753,11 @@ def write_rrd(path: str | Path, samples: pd.DataFrame, manoeuvres: pd.DataFrame,
     dense_step_s : the viewer's position step, s (None: the meta's, coarsened by
         :func:`sim.record.rerun.dense.dense_step_s` to stay within its point budget).
     """
-    _require(samples, SAMPLE_COLUMNS, "samples")
-    _require(manoeuvres, MANOEUVRE_COLUMNS, "manoeuvres")
-    _require(events, EVENT_COLUMNS, "events")
+    require(samples, SAMPLE_COLUMNS, "samples")
+    require(manoeuvres, MANOEUVRE_COLUMNS, "manoeuvres")
+    require(events, EVENT_COLUMNS, "events")
     if formation is not None:
-        _require(formation, FORMATION_COLUMNS, "formation")
+        require(formation, FORMATION_COLUMNS, "formation")
     m = RecordingMeta.coerce(meta)
     dense_from_ns = None
     if dense_step_s is None and len(samples):

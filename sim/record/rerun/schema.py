@@ -68,7 +68,7 @@ def dev_title(column: str) -> str:
     return f"{words} ({unit})" if unit else words
 
 
-_VALUE_NAMES = {"altitude": "altitude_km", "along_track_dev": "along_track_dev_m", "dv_cum": "dv_cum_mps",
+VALUE_NAMES = {"altitude": "altitude_km", "along_track_dev": "along_track_dev_m", "dv_cum": "dv_cum_mps",
                 "formation/rn_sep": "rn_sep_m", "formation/rn_limit": "rn_limit_m"}
 
 
@@ -131,7 +131,7 @@ class RecordingMeta:
         return cls(**fields)
 
 
-def _require(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
+def require(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
     if not isinstance(df, pd.DataFrame):
         raise ValueError(f"{table}: expected a pandas DataFrame, got {type(df).__name__}")
     missing = [c for c in columns if c not in df.columns]
@@ -139,7 +139,7 @@ def _require(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
         raise ValueError(f"{table}: missing columns {missing}; expected at least {list(columns)}")
 
 
-def _plotted_columns(columns) -> tuple[list[tuple[str, str, float]], list[str]]:
+def plotted_columns(columns) -> tuple[list[tuple[str, str, float]], list[str]]:
     """The sample columns plotted as the named families ``(column, family, scale)`` and the other
     ``dev_*`` columns (plotted under ``plots/dev``)."""
     families = []
@@ -151,7 +151,7 @@ def _plotted_columns(columns) -> tuple[list[tuple[str, str, float]], list[str]]:
     return families, [c for c in columns if str(c).startswith("dev_") and c not in used]
 
 
-def _check_ids(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
+def check_ids(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
     for c in columns:
         bad = (df[c].isna() | (df[c].astype(str) == "")).to_numpy(bool)
         if bad.any():
@@ -160,5 +160,5 @@ def _check_ids(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
                              f"in row {row}")
 
 
-def _part(name: str) -> str:
+def entity_part(name: str) -> str:
     return rr.escape_entity_path_part(str(name))

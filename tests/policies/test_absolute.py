@@ -1,168 +1,82 @@
-"""The keeping planner's J2 model and every window of the absolute policy against analytic optima.
+"""Absolute station keeping (:class:`policies.keeping.AbsolutePolicy`): every box against its analytic optimum.
 
-(1) The planner's impulse response with the secular J2 coupling (:meth:`policies.keeping.model.Grid.response`)
-against the run's mean-element propagator: an impulse applied to mean elements by Gauss's equations, both
-orbits propagated, the tracked differences compared. (2) The free drift's J2 terms likewise. (3) The
-ground-track offset kernel against the geometry of two Earth-fixed tracks. (4) Short runs of one satellite
-(mean path) for each window: the e-window (a tangential pair at the argument of latitude of the e error,
-``|dv| = (v/2) |de|``), the i-window (one normal burn at the node, ``v |di|``), the RAAN window with and
-without an i window (removing the inclination error that drives the node: ``v |di|`` once, not node pushes
-of ``v sin i |d raan|`` again and again), the LTAN window against the mean Sun and the ground-track tube.
+Short runs of one satellite: the along-track box with drag (time in box, cost against the drag floor, the
+parabolic cadence, the logged fallback of an infeasible box); then (mean path, no drag unless said) each box
+of the plane and the e-vector: the e box (a tangential pair at the argument of latitude of the e error,
+``|dv| = (v/2) |de|``), the i box (one normal burn at the node, ``v |di|``), the RAAN box with and without an
+i box (removing the inclination error that drives the node: ``v |di|`` once, not node pushes of
+``v sin i |d raan|`` again and again), the LTAN box against the mean Sun and the ground-track box (the
+``ground_track_tube_m`` key); the reference's e-vector against the mean propagator, and the planner's
+node-rate calibration.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 
-from policies.keeping.model import Grid, J2Coupling, free_drift, ground_track_offset_m
+from policies.keeping.model import ground_track_offset_m
 from sim.core.constants import EarthModel
-from sim.kernels.mean_elements import secular_rates
 from sim.propagation.mean import propagate_mean
+from tests.policies.scenarios import boxed, one_satellite, run_tables
+from tests.tolerances import ONE_PERCENT
 
 E = EarthModel()
 MU = E.mu_m3ps2
 DAY_S = 86400.0
-ONE_PERCENT = 0.01
-TWO_PERCENT = 0.02
-ONE_CM = 1e-2
-ONE_MM = 1e-3
-ONE_NRAD = 1e-9
+BOX_M = 5000.0
 
 
-def _gauss_jump(ref: np.ndarray, u_rad: float, dv_rtn_mps) -> np.ndarray:
-    """Mean elements after an impulse on a circular orbit at argument of latitude u (Gauss, first order):
-    ``da = 2 a dv_t / v``, ``de = (2 cos u dv_t + sin u dv_r, 2 sin u dv_t - cos u dv_r) / v``,
-    ``di = cos u dv_n / v``, ``d raan = sin u dv_n / (v sin i)``, ``d alpha = -2 dv_r / v - cos i d raan``."""
-    a, i = ref[0], ref[3]
-    v = np.sqrt(MU / a)
-    dr, dt, dn = dv_rtn_mps
-    cu, su = np.cos(u_rad), np.sin(u_rad)
-    out = ref.copy()
-    out[0] += 2 * a * dt / v
-    out[1] += (2 * cu * dt + su * dr) / v
-    out[2] += (2 * su * dt - cu * dr) / v
-    out[3] += cu * dn / v
-    draan = su * dn / (v * np.sin(i))
-    out[4] += draan
-    out[5] += -2 * dr / v - np.cos(i) * draan
-    return out
+@pytest.fixture(scope="module")
+def single(tmp_path_factory):
+    return run_tables(tmp_path_factory.mktemp("keep"), boxed(60.0, BOX_M / 1e3))
 
 
-def _tracked(sat: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Tracked outputs (along, da, dex, dey, di, draan) of mean elements (..., 6) against references."""
-    d = sat - ref
-    return np.stack([ref[..., 0] * (d[..., 5] + np.cos(ref[..., 3]) * d[..., 4]), d[..., 0], d[..., 1], d[..., 2],
-                     d[..., 3], d[..., 4]], axis=-1)
+def test_absolute_keeps_the_box_after_acquisition(single):
+    summary, samples, _m, _e = single
+    sat = summary["satellites"][0]
+    assert sat["time_in_box_fraction"] == 1.0
+    assert np.abs(samples["dev_along_track_dev_m"]).max() <= BOX_M
 
 
-@pytest.mark.parametrize("i_deg", [40.0, 97.4])
-def test_j2_response_against_mean_propagation(i_deg):
-    """Unit-direction impulses at each of four slots; checks out to 32 days. The Keplerian response misses
-    the J2 coupling (the node turned by an inclination change, the phase by da and di, the e-vector
-    rotation); the coupled one matches the propagated differences to 1 % of that coupling (first-order J2
-    against the run's theory with J2^2 terms; the impulses are small enough for the model's linearity)."""
-    a0, i0 = E.re_m + 520e3, np.deg2rad(i_deg)
-    ref0 = np.array([a0, 0.0, 0.0, i0, 0.3, 0.0])
-    lam0 = np.sqrt(MU / a0**3)
-    rates = secular_rates(ref0, E)
-    scale = lam0 / (rates[5] + np.cos(i0) * rates[4])
-    kw = {"r0_m": a0, "mu_m3ps2": MU, "i_ref_rad": i0, "period_s": 2 * np.pi / lam0, "slots_per_orbit": 4,
-          "window_orbits": 1, "max_orbits": 512}
-    coupled = Grid(**kw, earth=E, time_scale=scale)
-    kepler = Grid(**kw).response(("r", "t", "n"))
-    g = coupled.response(("r", "t", "n"))
-    t_real = coupled.check_times_s * scale
-    sizes = np.array([0.01, 0.01, 0.1])  # m/s per component (radial, tangential, normal)
-    for j, t_slot in enumerate(coupled.slot_times_s * scale):
-        ref_at_slot = propagate_mean(ref0, [0.0, t_slot], E).elements[0, -1]
-        for c in range(3):
-            dv = np.zeros(3)
-            dv[c] = sizes[c]
-            sat0 = _gauss_jump(ref_at_slot, float(coupled.slot_u_rad[j]), dv)
-            later = t_real > t_slot
-            sat = propagate_mean(sat0, t_real[later], E, t0_s=t_slot).elements[0]
-            ref = propagate_mean(ref_at_slot, t_real[later], E, t0_s=t_slot).elements[0]
-            truth = _tracked(sat, ref)
-            model = g[later, :, j, c] * sizes[c]
-            j2_part = model - kepler[later, :, j, c] * sizes[c]
-            floor = np.array([ONE_CM, ONE_CM, ONE_MM / a0, ONE_MM / a0, ONE_MM / a0, ONE_MM / a0])  # m, -, rad
-            tol = ONE_PERCENT * np.max(np.abs(j2_part), axis=0) + floor
-            err = np.max(np.abs(model - truth), axis=0)
-            assert np.all(err < tol), f"slot {j} component {c}: error {err} against {tol}"
-            if c == 2 and abs(np.cos(coupled.slot_u_rad[j])) > 0.5:  # di: the node coupling Kepler lacks
-                assert np.max(np.abs(kepler[later, 5, j, c] * sizes[c] - truth[:, 5])) > 30 * tol[5]
+def test_absolute_spends_close_to_the_drag_floor(single):
+    sat = single[0]["satellites"][0]
+    assert sat["drag_dv_mps"] > 0.5
+    assert sat["dv_total_mps"] <= 1.05 * sat["drag_dv_mps"]
+    # and it does not keep for free: at least 90 % of the drag impulse is made up
+    assert sat["dv_total_mps"] >= 0.9 * sat["drag_dv_mps"]
 
 
-def test_free_drift_turns_the_e_vector_and_the_node():
-    """A satellite with an e-vector and an inclination offset, no burns, no drag: the free drift (with the
-    J2 coupling and the secular rate differences) against the propagated mean elements over 20 days."""
-    from policies.keeping.model import deviation_state, j2_rate_differences
-
-    a0, i0 = E.re_m + 550e3, np.deg2rad(53.0)
-    ref0 = np.array([[a0, 0.0, 0.0, i0, 0.0, 0.0]])
-    sat0 = ref0 + [[0.0, 2e-4, -1e-4, 2e-4, 0.0, 0.0]]
-    lam0 = np.sqrt(MU / a0**3)
-    t = np.linspace(0.0, 20 * DAY_S, 41)
-    rates = secular_rates(ref0, E)[0]
-    tau = t * lam0 / (rates[5] + np.cos(i0) * rates[4])  # model time of the same reference phases
-    truth = _tracked(propagate_mean(sat0, t, E).elements[0], propagate_mean(ref0, t, E).elements[0])
-    x = deviation_state(sat0, ref0, a0, MU)
-    d_udot, d_raandot = j2_rate_differences(sat0, ref0, E)
-    coupling = J2Coupling.at(ref0[:, 0], ref0[:, 3], E)
-    free = free_drift(a0, MU, i0, tau, x, np.zeros(1), d_udot, d_raandot, np.zeros(1), coupling=coupling)[0]
-    plain = free_drift(a0, MU, i0, tau, x, np.zeros(1), d_udot, d_raandot, np.zeros(1))[0]
-    de_err = np.hypot(*(free[:, 2:4] - truth[:, 2:4]).T)
-    assert np.max(de_err) < TWO_PERCENT * np.hypot(2e-4, 1e-4)  # the rotation (~60 deg) is followed
-    assert np.max(np.hypot(*(plain[:, 2:4] - truth[:, 2:4]).T)) > 0.5 * np.hypot(2e-4, 1e-4)  # and needed
-    np.testing.assert_allclose(free[:, 5], truth[:, 5], rtol=0, atol=ONE_PERCENT * np.max(np.abs(truth[:, 5])))
+def test_absolute_cadence_is_the_parabolic_cycle(single):
+    """T = sqrt(32 W / (3 n |a_dot|)) with a_dot the measured mean decay rate between burns."""
+    _s, samples, man, _e = single
+    a = samples["mean_a_m"].to_numpy()
+    t = samples["t_ns"].to_numpy() / 1e9
+    da, dt = np.diff(a), np.diff(t)
+    natural = da < 0
+    a_dot = np.sum(da[natural]) / np.sum(dt[natural])
+    n = np.sqrt(MU / np.mean(a) ** 3)
+    cycle = np.sqrt(32 * BOX_M / (3 * n * abs(a_dot)))
+    burns = np.sort(man["t_ns"].to_numpy()) / 1e9
+    spacing = np.diff(burns)
+    assert len(burns) >= 10
+    assert np.mean(spacing) == pytest.approx(cycle, rel=0.10)
 
 
-def _track_point(elements: np.ndarray, t_s: float, u_rad: float) -> np.ndarray:
-    """Earth-fixed unit vector of the sub-satellite point of a circular orbit (a, ., ., i, raan, .) at
-    argument of latitude u, the Earth turned by omega_E t."""
-    i, raan = elements[3], elements[4] - E.rotation_radps * t_s
-    cu, su = np.cos(u_rad), np.sin(u_rad)
-    return np.array([np.cos(raan) * cu - np.sin(raan) * np.cos(i) * su,
-                     np.sin(raan) * cu + np.cos(raan) * np.cos(i) * su, np.sin(i) * su])
-
-
-@pytest.mark.parametrize("i_deg", [53.0, 97.44])
-def test_ground_track_offset_against_the_two_tracks(i_deg):
-    """The first-order cross-track distance against the great-circle distance from the satellite's ground
-    track point to the nearest point of the reference's Earth-fixed track (dense search), for plane and
-    phase offsets of tens of metres to a kilometre, at twelve latitudes."""
-    a0, i0 = E.re_m + 514e3, np.deg2rad(i_deg)
-    n = np.sqrt(MU / a0**3)
-    ref = np.array([a0, 0.0, 0.0, i0, 0.2, 0.0])
-    rng = np.random.default_rng(5)
-    for _ in range(4):
-        di, draan, along = rng.normal(size=3) * [3e-5, 3e-5, 1000.0]
-        sat = ref + [0.0, 0.0, 0.0, di, draan, 0.0]
-        for u in np.linspace(0.0, 2 * np.pi, 12, endpoint=False):
-            # the satellite's mean latitude is ahead of the reference's by d lambda - cos i d raan at equal time
-            t = u / n
-            dlam = along / a0
-            p = _track_point(sat, t, u + dlam - np.cos(i0) * draan)
-            uu = u + np.linspace(-0.01, 0.01, 20001)
-            tt = uu / n
-            track = np.stack([_track_point(ref, ti, ui) for ti, ui in zip(tt[::50], uu[::50], strict=True)])
-            k = int(np.argmax(track @ p)) * 50
-            fine = np.stack([_track_point(ref, ti, ui) for ti, ui in
-                             zip(tt[max(k - 60, 0):k + 60], uu[max(k - 60, 0):k + 60], strict=True)])
-            q = fine[int(np.argmax(fine @ p))]
-            h = np.cross(q, _track_point(ref, tt[k] + 1.0, uu[k] + n * 1.0) - q)  # the track's local normal
-            dist = E.re_m * np.arcsin(np.clip(np.dot(p, h / np.linalg.norm(h)), -1, 1))
-            model = float(ground_track_offset_m(along, di, draan, a0, i0, n, [u], E)[0])
-            assert abs(model - dist) < ONE_PERCENT * abs(dist) + 0.5, (u, model, dist)  # 0.5 m: the search's grid
+def test_infeasible_box_falls_back_with_an_event(tmp_path):
+    """A burn limit far too small for the box makes every plan infeasible: logged fallback, no crash."""
+    extra = "max_dv_per_burn_mps = 1e-5"
+    summary, _s, man, events = run_tables(tmp_path, boxed(12.0, 2.0, extra), "inf")
+    assert (events["kind"] == "plan_fallback").any()
+    assert (man["kind"] == "fallback").any()
+    assert summary["satellites"][0]["n_manoeuvres"] > 0
 
 
 def test_reference_e_vector_turns_like_the_mean_propagator():
     """A nominal slot whose e-vector is not frozen (TerraSAR-X's J3-frozen e under J2 alone; an offset
     e-vector with J2..J4): the reference's e-vector follows the mean propagator's over a year (it turns about
     the frozen point instead of drifting off in a straight line)."""
-    from policies.keeping.absolute import reference_mean
+    from policies.keeping import reference_mean
 
     nominal = np.array([[6883506.98, 0.0, 1.0747e-3, np.deg2rad(97.4285), 0.186, 0.0],
                         [E.re_m + 550e3, 2e-4, -1e-4, np.deg2rad(53.0), 0.0, 0.0]])
@@ -175,55 +89,13 @@ def test_reference_e_vector_turns_like_the_mean_propagator():
 
 # ---------------------------------------------------------------------------------------------- the windows
 
-SINGLE = """
-[scenario]
-name = "window"
-epoch_utc = "2026-01-01T00:00:00Z"
-duration_days = {days}
-seed = 1
-[force_model]
-j2 = true
-drag = {drag}
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 2.6
-cd = 2.2
-isp_s = 220.0
-propellant_kg = 20.0
-{spacecraft}
-[[satellites]]
-id = "SAT"
-elements = "mean"
-altitude_km = 550.0
-e = 0.0
-i_deg = {i_deg}
-raan_deg = 0.0
-argp_deg = 0.0
-mean_anomaly_deg = 0.0
-[policy]
-kind = "absolute"
-check_interval_s = 21600.0
-[policy.absolute]
-{policy}
-[output]
-sample_step_s = 1800.0
-"""
 A0_M = E.re_m + 550e3
 V0_MPS = float(np.sqrt(MU / A0_M))
 
 
 def _run(tmp_path, name, text):
-    from sim.jobs.run import run
-
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    summary = run(path, tmp_path / name, progress=False)
-    return (summary["satellites"][0], pd.read_parquet(tmp_path / name / "samples.parquet"),
-            pd.read_parquet(tmp_path / name / "manoeuvres.parquet"))
+    summary, samples, man, _events = run_tables(tmp_path, text, name)
+    return summary["satellites"][0], samples, man
 
 
 def _burn_latitudes_rad(samples, man):
@@ -234,7 +106,7 @@ def _burn_latitudes_rad(samples, man):
 
 
 def _single(days, *, i_deg=53.0, drag="false", spacecraft="", policy=""):
-    return SINGLE.format(days=days, i_deg=i_deg, drag=drag, spacecraft=spacecraft, policy=policy)
+    return one_satellite(days, name="window", i_deg=i_deg, drag=drag, spacecraft=spacecraft, policy=policy)
 
 
 def test_e_window_is_a_tangential_pair_at_the_argument_of_the_error(tmp_path):
@@ -320,7 +192,7 @@ def test_ltan_window_is_held_against_the_mean_sun_by_an_inclination_trim(tmp_pat
     0.55 m/s per second of local time, again at every crossing)."""
     from pathlib import Path
 
-    from constellations.sso import local_time_of_ascending_node_s
+    from sim.kernels.sun import local_time_of_ascending_node_s
 
     text = (Path(__file__).resolve().parents[2] / "constellations" / "scenarios" / "sso_microsat.toml").read_text()
     text = text.replace('third_body = ["sun", "moon"]\n', "").replace("injection_sigma_a_m = 50.0\n", "")
@@ -383,7 +255,7 @@ def test_ground_track_tube_holds_the_whole_orbit(tmp_path):
     (``v |di|`` at most, at least down to the tube's plane share), and afterwards the largest cross-track
     distance over the orbit (the recorded column, an independent recomputation from the samples' mean
     elements agreeing) stays in the tube."""
-    from policies.keeping.absolute import reference_mean
+    from policies.keeping import reference_mean
     from sim.jobs.assemble import build_setup
     from sim.jobs.run import load_run_scenario
 
@@ -422,7 +294,7 @@ def test_node_calibration_finds_an_unmodelled_node_rate():
     says (J2 alone: the secular theory against the flown field at TerraSAR-X's orbit), observed every 12 h with
     1e-8 rad of noise, is estimated to 5 % after four averaging times; an interval with a normal burn is skipped."""
     from policies.base import PolicyContext, make_policy
-    from policies.keeping.absolute import NODE_CALIBRATION_S
+    from policies.keeping import NODE_CALIBRATION_S
 
     nominal = np.array([[A0_M, 0.0, 0.0, np.deg2rad(97.4), 0.0, 0.0]])
     ctx = PolicyContext(earth=E, epoch=np.datetime64("2026-01-01", "ns"), check_interval_s=43200.0, seed=0,
@@ -435,8 +307,8 @@ def test_node_calibration_finds_an_unmodelled_node_rate():
     est = 0.0
     for k, ts in enumerate(t):
         if k == 20:  # a normal burn (it moves the node by 1e-5 rad) before this check: the interval is skipped
-            policy._normal_burn_ns[0] = int((ts - 100.0) * 1e9)
+            policy.planner.normal_burn_ns[0] = int((ts - 100.0) * 1e9)
         jump = 1e-5 if k >= 20 else 0.0
         node = (model + bias) * ts + jump + rng.normal() * 1e-8
-        est = float(policy._calibrate_node(ts, idx, np.array([node]), np.array([model]))[0])
+        est = float(policy.planner.calibrate_node(ts, idx, np.array([node]), np.array([model]))[0])
     assert est == pytest.approx(bias, rel=0.05)
