@@ -16,8 +16,9 @@ Output                 ``Plan``: impulses (sat_id, t_ns, dv_r/t/n_mps, kind, pol
 Tracked                ``{"along_track_dev_m": (n,), ...}`` and boxes ``{"along_track_dev_m": half_width}``.
 =====================  ===========================================================================
 
-Configs are frozen dataclasses declared with :class:`Param` entries; keys carry their unit
-(``max_decay_km``) and are converted to SI once, here. Unknown keys are errors.
+Configs are frozen dataclasses declared with :class:`sim.io.schema.types.Field` entries, the vocabulary of
+every input (``kind``, default, bounds ``gt``/``ge``/``le``/``lt`` in the key's unit, ``choices``, ``length``);
+keys carry their unit (``max_decay_km``) and are converted to SI once, here. Unknown keys are errors.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import numpy as np
 from sim.core.constants import EarthModel
 from sim.core.errors import ConfigError
 from sim.engine import FleetView, Plan
-from sim.io.schema.types import UNITS, split_unit
+from sim.io.schema.types import Field, split_unit
 
 #: Built-in policies: name -> "module:Class" (imported on first use).
 REGISTRY: dict[str, str] = {
@@ -45,41 +46,8 @@ REGISTRY: dict[str, str] = {
     "plane_rotation": "policies.plane_rotation.policy:PlaneRotationPolicy",
 }
 
-@dataclass(frozen=True)
-class Param:
-    """One config key as users write it (``key`` with its unit suffix), converted to SI on input.
-
-    ``kind`` is ``"float" | "int" | "bool" | "str" | "floats"`` (a list; ``length`` numbers if set) or
-    ``"float_rows"`` (a list of lists of ``length`` numbers each); ``lo``/``hi`` bounds are in the key's unit;
-    ``choices`` restricts strings. ``field`` is the SI attribute name (defaults to the key with the SI suffix).
-    """
-
-    key: str
-    default: Any
-    doc: str
-    kind: str = "float"
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    choices: tuple[str, ...] | None = None
-    length: int | None = None
-
-    @property
-    def unit(self) -> tuple[str, str, float]:
-        """``(suffix, SI suffix, factor to SI)`` of the key, from the unit table :data:`sim.io.schema.types.UNITS`."""
-        suffix = split_unit(self.key)[1]
-        return (suffix, UNITS[suffix].si, UNITS[suffix].to_si) if suffix else ("", "", 1.0)
-
-    @property
-    def field(self) -> str:
-        suffix, si, _ = self.unit
-        if not suffix:
-            return self.key
-        return self.key[: -len(suffix)] + si
-
-
-def _convert(p: Param, value: Any) -> Any:
-    suffix, _, factor = p.unit
+def _convert(p: Field, value: Any) -> Any:
+    suffix, factor = split_unit(p.key)[1], p.unit.to_si
     label = f" ({suffix})" if suffix else ""
     if p.kind == "bool":
         if not isinstance(value, bool):
@@ -114,40 +82,44 @@ def _convert(p: Param, value: Any) -> Any:
     return int(v) if p.kind == "int" else v * factor
 
 
-def _check_range(p: Param, v: float, label: str) -> None:
+def _check_range(p: Field, v: float, label: str) -> None:
     if not math.isfinite(v):
         raise ConfigError(p.key, f"must be finite{label}, got {v}")
-    if p.lo is not None and (v <= p.lo if p.lo_open else v < p.lo):
-        raise ConfigError(p.key, f"must be {'>' if p.lo_open else '>='} {p.lo:g}{label}, got {v:g}")
-    if p.hi is not None and v > p.hi:
-        raise ConfigError(p.key, f"must be <= {p.hi:g}{label}, got {v:g}")
+    if p.gt is not None and v <= p.gt:
+        raise ConfigError(p.key, f"must be > {p.gt:g}{label}, got {v:g}")
+    if p.ge is not None and v < p.ge:
+        raise ConfigError(p.key, f"must be >= {p.ge:g}{label}, got {v:g}")
+    if p.le is not None and v > p.le:
+        raise ConfigError(p.key, f"must be <= {p.le:g}{label}, got {v:g}")
+    if p.lt is not None and v >= p.lt:
+        raise ConfigError(p.key, f"must be < {p.lt:g}{label}, got {v:g}")
 
 
-def build_config(config_class: type, params: tuple[Param, ...], table: dict | None) -> Any:
+def build_config(config_class: type, params: tuple[Field, ...], table: dict | None) -> Any:
     """Validate a policy sub-table against ``params`` and build the frozen SI config.
 
     Accepts each key as declared or with its SI twin (``max_decay_km`` or ``max_decay_m``), not both.
     """
     table = dict(table or {})
     known = {p.key: p for p in params}
-    si_twin = {p.field: p for p in params if p.field != p.key}
+    si_twin = {p.si_key: p for p in params if p.si_key != p.key}
     values = {}
     for key, value in table.items():
         p = known.get(key) or si_twin.get(key)
         if p is None:
             raise ConfigError(key, f"unknown key (known: {', '.join(sorted(known))})")
-        if p.key in table and p.field in table and p.field != p.key:
-            raise ConfigError(key, f"give either {p.key} or {p.field}, not both")
-        if key == p.field and p.field != p.key:
-            f = p.unit[2]
-            twin = dataclasses.replace(p, key=p.field, lo=None if p.lo is None else p.lo * f,
-                                       hi=None if p.hi is None else p.hi * f)
-            values[p.field] = _convert(twin, value)
+        if p.key in table and p.si_key in table and p.si_key != p.key:
+            raise ConfigError(key, f"give either {p.key} or {p.si_key}, not both")
+        if key == p.si_key and p.si_key != p.key:
+            f = p.unit.to_si
+            twin = dataclasses.replace(p, key=p.si_key, **{b: getattr(p, b) * f for b in ("gt", "ge", "lt", "le")
+                                                           if getattr(p, b) is not None})
+            values[p.si_key] = _convert(twin, value)
         else:
-            values[p.field] = _convert(p, value)
+            values[p.si_key] = _convert(p, value)
     for p in params:
-        if p.field not in values:
-            values[p.field] = _convert(p, p.default) if p.default is not None else None
+        if p.si_key not in values:
+            values[p.si_key] = _convert(p, p.default) if p.default is not None else None
     return config_class(**values)
 
 
@@ -193,7 +165,7 @@ class PolicyBase:
     """Convenience base: holds config and context; no tracked deviations; stateless."""
 
     name: ClassVar[str] = "base"
-    PARAMS: ClassVar[tuple[Param, ...]] = ()
+    PARAMS: ClassVar[tuple[Field, ...]] = ()
     Config: ClassVar[type]
 
     def __init__(self, config: Any, context: PolicyContext) -> None:

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.base import Param, PolicyBase
+from policies.base import PolicyBase
 from sim.engine import FleetView, ImpulseTable, Plan
+from sim.io.schema.types import Field
 
 
 @dataclass(frozen=True)
@@ -52,10 +53,10 @@ class DeadbandPolicy(PolicyBase):
     name = "deadband"
     Config = DeadbandConfig
     PARAMS = (
-        Param("max_decay_km", 1.0, "decay of mean a below nominal that triggers a restore, km", lo=0.0,
-              lo_open=True),
-        Param("target_offset_km", 0.0, "restore to nominal + this offset, km", lo=-50.0, hi=50.0),
-        Param("first_burn_delay_s", 60.0, "delay from the check to the first burn, s", lo=0.0),
+        Field("max_decay_km", "float", "decay of mean a below nominal that triggers a restore, km",
+              1.0, gt=0.0),
+        Field("target_offset_km", "float", "restore to nominal + this offset, km", 0.0, ge=-50.0, le=50.0),
+        Field("first_burn_delay_s", "float", "delay from the check to the first burn, s", 60.0, ge=0.0),
     )
 
     def __init__(self, config, context) -> None:

@@ -69,7 +69,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.base import Param, PolicyBase, PolicyContext
+from policies.base import PolicyBase, PolicyContext
 from policies.formation.burns import FormationBurns
 from policies.formation.keeping import DeputyKeeping
 from policies.formation.summary import formation_summary
@@ -77,6 +77,7 @@ from policies.keeping import AbsolutePolicy
 from sim.core.errors import ConfigError
 from sim.core.time import NS_PER_S
 from sim.engine import FleetView, Plan
+from sim.io.schema.types import Field
 from sim.kernels.roe import roe_from_mean
 from sim.record.formation import orbit_min_rn_separation_m
 
@@ -143,35 +144,38 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
     Config = FormationConfig
     REGULARISATION = 1e-2
     PARAMS = (
-        Param("de_box_m", 8.0, "half-width of the box on each component of a de about its target, m", lo=0.0,
-              lo_open=True),
-        Param("di_box_m", 5.0, "half-width of the box on each component of a di about its target, m", lo=0.0,
-              lo_open=True),
-        Param("along_track_box_m", 20.0, "half-width of the box on a dlambda about its target, m", lo=0.0,
-              lo_open=True),
-        Param("da_box_m", 25.0, "half-width of the box on a da (0 is the target), m", lo=0.0, lo_open=True),
-        Param("da_hold_m", 0.05, "|a da| allowed after a plan's last burn (a da drifts a dlambda by "
-              "-3/2 n a da per second), m", lo=0.0, lo_open=True),
-        Param("min_rn_separation_m", None, "radial-normal separation limit, m (default: the [formation] "
-              "section's, else 150 m)", lo=0.0, lo_open=True),  # the fallback: separation_limit_m
-        Param("safety_margin_m", 10.0, "plans aim this far above the separation limit, m", lo=0.0),
-        Param("chief_ground_track_tube_m", 250.0, "chief's ground-track tube when there is no [policy.absolute]",
-              lo=0.0, lo_open=True),
-        Param("replicate_chief", True, "the deputy repeats every keeping burn of the chief", kind="bool"),
-        Param("slots_per_orbit", 8, "candidate burn slots per orbit", kind="int", lo=4, hi=32),
-        Param("window_orbits", 1, "orbits of slots in one plan", kind="int", lo=1, hi=4),
-        Param("lead_orbits", 0.1, "orbits from the check to the earliest slot", lo=0.0, hi=5.0),
-        Param("max_orbits", 24, "longest plan horizon, orbits", kind="int", lo=4, hi=256),
-        Param("horizon_factor", 0.9, "plan horizon as a fraction of the time de takes to cross its box",
-              lo=0.1, hi=1.0),
-        Param("max_dv_per_burn_mps", 0.05, "largest impulse per slot and component, m/s", lo=0.0, lo_open=True),
-        Param("finite_burn_min_s", 10.0, "impulses whose burn would last this long become finite burns, s",
-              lo=0.0),
-        Param("max_burn_arc_orbits", 0.1, "a deputy burn longer than this has its normal part split over "
-              "successive orbits, orbits", lo=0.01, hi=1.0),
-        Param("breakup_dv_mps", 0.05, "size of each of the two break-up burns, m/s", lo=0.0, lo_open=True),
-        Param("breakup_along_track_m", 5000.0, "along-track separation the break-up drifts to, m", lo=0.0,
-              lo_open=True),
+        Field("de_box_m", "float", "half-width of the box on each component of a de about its target, m",
+              8.0, gt=0.0),
+        Field("di_box_m", "float", "half-width of the box on each component of a di about its target, m",
+              5.0, gt=0.0),
+        Field("along_track_box_m", "float", "half-width of the box on a dlambda about its target, m",
+              20.0, gt=0.0),
+        Field("da_box_m", "float", "half-width of the box on a da (0 is the target), m", 25.0, gt=0.0),
+        Field("da_hold_m", "float", "|a da| allowed after a plan's last burn (a da drifts a dlambda by "
+              "-3/2 n a da per second), m",
+              0.05, gt=0.0),
+        Field("min_rn_separation_m", "float", "radial-normal separation limit, m (default: the [formation] "
+              "section's, else 150 m)",
+              None, gt=0.0),  # the fallback: separation_limit_m
+        Field("safety_margin_m", "float", "plans aim this far above the separation limit, m", 10.0, ge=0.0),
+        Field("chief_ground_track_tube_m", "float", "chief's ground-track tube when there is no [policy.absolute]",
+              250.0, gt=0.0),
+        Field("replicate_chief", "bool", "the deputy repeats every keeping burn of the chief", True),
+        Field("slots_per_orbit", "int", "candidate burn slots per orbit", 8, ge=4, le=32),
+        Field("window_orbits", "int", "orbits of slots in one plan", 1, ge=1, le=4),
+        Field("lead_orbits", "float", "orbits from the check to the earliest slot", 0.1, ge=0.0, le=5.0),
+        Field("max_orbits", "int", "longest plan horizon, orbits", 24, ge=4, le=256),
+        Field("horizon_factor", "float", "plan horizon as a fraction of the time de takes to cross its box",
+              0.9, ge=0.1, le=1.0),
+        Field("max_dv_per_burn_mps", "float", "largest impulse per slot and component, m/s", 0.05, gt=0.0),
+        Field("finite_burn_min_s", "float", "impulses whose burn would last this long become finite burns, s",
+              10.0, ge=0.0),
+        Field("max_burn_arc_orbits", "float", "a deputy burn longer than this has its normal part split over "
+              "successive orbits, orbits",
+              0.1, ge=0.01, le=1.0),
+        Field("breakup_dv_mps", "float", "size of each of the two break-up burns, m/s", 0.05, gt=0.0),
+        Field("breakup_along_track_m", "float", "along-track separation the break-up drifts to, m",
+              5000.0, gt=0.0),
     )
 
     def __init__(self, config: FormationConfig, context: PolicyContext) -> None:

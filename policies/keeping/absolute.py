@@ -34,12 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.base import Param, PolicyBase
+from policies.base import PolicyBase
 from policies.keeping.outputs import BoxedOutputs, tracked_deviations
 from policies.keeping.planner import KeepingPlanner
 from policies.keeping.reference import LtanReference, SlotReference
 from policies.keeping.settings import PLANNER_PARAMS, KeepingBoxes, PlannerSettings
 from sim.engine import FleetView, ImpulseTable, Plan
+from sim.io.schema.types import Field
 
 
 @dataclass(frozen=True)
@@ -71,19 +72,19 @@ class AbsolutePolicy(PolicyBase):
     #: Plans aim inside the boxes by this factor (the linear model and the ADMM tolerance are not exact).
     SAFETY = 0.97
     PARAMS = (
-        Param("along_track_box_km", 10.0, "half-width of the along-track (argument-of-latitude) box, as a distance",
-              lo=0.0, lo_open=True),
-        Param("sma_window_km", None, "half-width of the mean semi-major-axis window (optional), km", lo=0.0,
-              lo_open=True),
-        Param("ecc_window", None, "half-width of the window on each eccentricity-vector component (optional)",
-              lo=0.0, lo_open=True),
-        Param("incl_window_deg", None, "half-width of the inclination window (optional), deg", lo=0.0,
-              lo_open=True),
-        Param("raan_window_deg", None, "half-width of the RAAN window (optional), deg", lo=0.0, lo_open=True),
-        Param("ltan_window_s", None, "half-width of the local-time-of-ascending-node window (SSO), s", lo=0.0,
-              lo_open=True),
-        Param("ground_track_tube_m", None, "half-width of the ground-track tube at the equator (RGT orbits), m",
-              lo=0.0, lo_open=True),
+        Field("along_track_box_km", "float", "half-width of the along-track (argument-of-latitude) box, as a distance",
+              10.0, gt=0.0),
+        Field("sma_window_km", "float", "half-width of the mean semi-major-axis window (optional), km",
+              None, gt=0.0),
+        Field("ecc_window", "float", "half-width of the window on each eccentricity-vector component (optional)",
+              None, gt=0.0),
+        Field("incl_window_deg", "float", "half-width of the inclination window (optional), deg",
+              None, gt=0.0),
+        Field("raan_window_deg", "float", "half-width of the RAAN window (optional), deg", None, gt=0.0),
+        Field("ltan_window_s", "float", "half-width of the local-time-of-ascending-node window (SSO), s",
+              None, gt=0.0),
+        Field("ground_track_tube_m", "float", "half-width of the ground-track tube at the equator (RGT orbits), m",
+              None, gt=0.0),
         *PLANNER_PARAMS,
     )
 

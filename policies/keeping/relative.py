@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.base import Param, PolicyBase
+from policies.base import PolicyBase
 from policies.keeping.common_mode import CommonModeReference
 from policies.keeping.group_raise import band_cycles, hohmann_pair_dv_mps, raise_spacing_offset_m
 from policies.keeping.model import j2_rate_differences
@@ -44,6 +44,7 @@ from policies.keeping.settings import PLANNER_PARAMS, KeepingBoxes, PlannerSetti
 from sim.core.errors import ConfigError
 from sim.core.time import NS_PER_S
 from sim.engine import FleetView, ImpulseTable, Plan
+from sim.io.schema.types import Field
 from sim.kernels.elements import wrap_pi
 
 #: Delay from the check that decides a group raise to its first burn, s.
@@ -85,19 +86,21 @@ class RelativePolicy(PolicyBase):
     #: 0.90 the largest deviation was 9.83 km (for 1,584 satellites the steps are 66 times smaller).
     SAFETY = 0.90
     PARAMS = (
-        Param("spacing_box_km", 10.0, "half-width on each satellite's phase relative to the configuration, km",
-              lo=0.0, lo_open=True),
-        Param("raan_box_deg", None, "half-width on each plane's RAAN relative to the configuration (optional), deg",
-              lo=0.0, lo_open=True),
-        Param("common_mode", "free", "'free': raise the group to the band top when it reaches the floor; "
+        Field("spacing_box_km", "float", "half-width on each satellite's phase relative to the configuration, km",
+              10.0, gt=0.0),
+        Field("raan_box_deg", "float", "half-width on each plane's RAAN relative to the configuration (optional), deg",
+              None, gt=0.0),
+        Field("common_mode", "str", "'free': raise the group to the band top when it reaches the floor; "
                                      "'floor': hold the group at the floor; 'none': never raise it (the decay is "
-                                     "reported)", kind="str", choices=("free", "floor", "none")),
-        Param("altitude_band_km", None, "[h_min, h_max] band for the common mode in absolute altitudes (overrides "
-              "band_around_nominal_km)", kind="floats", length=2, lo=150.0, hi=40000.0),
-        Param("band_around_nominal_km", [-15.0, 15.0], "[below, above] the nominal altitude: the common mode's band "
-              "(centred: the shell flies its nominal altitude on average)", kind="floats", length=2, lo=-1000.0,
-              hi=1000.0),
-        Param("floor_step_km", 0.5, "raise above the floor per restore in 'floor' mode, km", lo=0.0, lo_open=True),
+                                     "reported)",
+              "free", choices=("free", "floor", "none")),
+        Field("altitude_band_km", "floats", "[h_min, h_max] band for the common mode in absolute altitudes (overrides "
+              "band_around_nominal_km)",
+              None, ge=150.0, le=40000.0, length=2),
+        Field("band_around_nominal_km", "floats", "[below, above] the nominal altitude: the common mode's band "
+              "(centred: the shell flies its nominal altitude on average)",
+              [-15.0, 15.0], ge=-1000.0, le=1000.0, length=2),
+        Field("floor_step_km", "float", "raise above the floor per restore in 'floor' mode, km", 0.5, gt=0.0),
         *PLANNER_PARAMS,
     )
 

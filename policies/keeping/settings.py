@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from policies.base import Param
 from policies.keeping.burn_windows import check_stations
+from sim.io.schema.types import Field
 
 
 @dataclass(frozen=True)
@@ -74,19 +74,19 @@ class PlannerSettings:
 
 
 #: The keys of :class:`PlannerSettings`, as users write them (both policies' ``PARAMS`` end with these).
-PLANNER_PARAMS: tuple[Param, ...] = (
-    Param("slots_per_orbit", 0, "candidate burn slots per orbit, their spacing being the minimum burn spacing "
+PLANNER_PARAMS: tuple[Field, ...] = (
+    Field("slots_per_orbit", "int", "candidate burn slots per orbit, their spacing being the minimum burn spacing "
           "(0: automatic, 2 for along-track/a keeping, 4 with eccentricity or out-of-plane windows)",
-          kind="int", lo=0, hi=64),
-    Param("window_orbits", 1, "orbits of slots in one plan", kind="int", lo=1, hi=20),
-    Param("horizon_factor", 0.99, "plan horizon as a fraction of the longest cycle one correction allows",
-          lo=0.1, hi=1.0),
-    Param("lead_orbits", 0.5, "orbits before a predicted box exit at which the slot window opens", lo=0.0,
-          hi=50.0),
-    Param("max_dv_per_burn_mps", 2.0, "largest impulse per slot and component, m/s", lo=0.0, lo_open=True),
-    Param("min_burn_spacing_s", 0.0, "minimum time from a plan's last burn to the next plan, s", lo=0.0),
-    Param("no_burn_in_eclipse", False, "forbid slots in the Earth's shadow", kind="bool"),
-    Param("burn_mask_stations_deg", None, "ground stations [latitude, longitude, minimum elevation] (geodetic, "
+          0, ge=0, le=64),
+    Field("window_orbits", "int", "orbits of slots in one plan", 1, ge=1, le=20),
+    Field("horizon_factor", "float", "plan horizon as a fraction of the longest cycle one correction allows",
+          0.99, ge=0.1, le=1.0),
+    Field("lead_orbits", "float", "orbits before a predicted box exit at which the slot window opens",
+          0.5, ge=0.0, le=50.0),
+    Field("max_dv_per_burn_mps", "float", "largest impulse per slot and component, m/s", 2.0, gt=0.0),
+    Field("min_burn_spacing_s", "float", "minimum time from a plan's last burn to the next plan, s", 0.0, ge=0.0),
+    Field("no_burn_in_eclipse", "bool", "forbid slots in the Earth's shadow", False),
+    Field("burn_mask_stations_deg", "float_rows", "ground stations [latitude, longitude, minimum elevation] (geodetic, "
           "deg) over which no burn is allowed (a contact mask; give the plans more slots with window_orbits)",
-          kind="float_rows", length=3, lo=-180.0, hi=360.0),
+          None, ge=-180.0, le=360.0, length=3),
 )

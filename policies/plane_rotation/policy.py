@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.base import Param, PolicyBase
+from policies.base import PolicyBase
 from policies.plane_rotation.planner import (
     ImpulsiveReference,
     PlanError,
@@ -42,6 +42,7 @@ from policies.plane_rotation.planner import (
 )
 from sim.core.time import seconds_to_ns
 from sim.engine import BurnTable, Plan
+from sim.io.schema.types import Field
 
 __all__ = ["FiniteBurn", "ImpulsiveReference", "PlanError", "PlaneRotationConfig", "PlaneRotationPolicy",
            "PlannerOptions", "RevisitPlan", "RevisitProblem", "impulsive_optimum", "plan_revisit"]
@@ -97,23 +98,23 @@ class PlaneRotationPolicy(PolicyBase):
     name = "plane_rotation"
     Config = PlaneRotationConfig
     PARAMS = (
-        Param("target_lat_deg", 0.0, "geocentric latitude of the ground point, deg", lo=-90.0, hi=90.0),
-        Param("target_lon_deg", 0.0, "east longitude of the ground point (Earth-fixed), deg", lo=-360.0,
-              hi=360.0),
-        Param("revolutions", 1, "fly over the point on the pass about this many revolutions on", kind="int",
-              lo=1, hi=50),
-        Param("thrust_n", 0.0, "thrust of the burn, N (0: the satellite's thruster)", lo=0.0),
-        Param("isp_s", 0.0, "specific impulse, s (0: the satellite's)", lo=0.0),
-        Param("field", "j2", "planner model: 'central' (Appendix 1) or 'j2' (Appendix 3)", kind="str",
-              choices=("central", "j2")),
-        Param("approximation", 2, "switch-on: 1 at the impulsive optimum, 2 centred on it", kind="int",
-              lo=1, hi=2),
-        Param("lead_angle_deg", 90.0, "arc before the encounter of the impulsive optimum searched, deg",
-              lo=1.0, hi=359.0),
-        Param("pass_kind", "auto", "crossing of the target latitude: 'auto', 'ascending' or 'descending'",
-              kind="str", choices=("auto", "ascending", "descending")),
-        Param("sat_id", "", "satellite to rotate ('' for every active satellite)", kind="str"),
-        Param("theta0_deg", 0.0, "Earth rotation angle at the scenario epoch, deg", lo=-360.0, hi=360.0),
+        Field("target_lat_deg", "float", "geocentric latitude of the ground point, deg", 0.0, ge=-90.0, le=90.0),
+        Field("target_lon_deg", "float", "east longitude of the ground point (Earth-fixed), deg",
+              0.0, ge=-360.0, le=360.0),
+        Field("revolutions", "int", "fly over the point on the pass about this many revolutions on",
+              1, ge=1, le=50),
+        Field("thrust_n", "float", "thrust of the burn, N (0: the satellite's thruster)", 0.0, ge=0.0),
+        Field("isp_s", "float", "specific impulse, s (0: the satellite's)", 0.0, ge=0.0),
+        Field("field", "str", "planner model: 'central' (Appendix 1) or 'j2' (Appendix 3)",
+              "j2", choices=("central", "j2")),
+        Field("approximation", "int", "switch-on: 1 at the impulsive optimum, 2 centred on it",
+              2, ge=1, le=2),
+        Field("lead_angle_deg", "float", "arc before the encounter of the impulsive optimum searched, deg",
+              90.0, ge=1.0, le=359.0),
+        Field("pass_kind", "str", "crossing of the target latitude: 'auto', 'ascending' or 'descending'",
+              "auto", choices=("auto", "ascending", "descending")),
+        Field("sat_id", "str", "satellite to rotate ('' for every active satellite)", ""),
+        Field("theta0_deg", "float", "Earth rotation angle at the scenario epoch, deg", 0.0, ge=-360.0, le=360.0),
     )
 
     def __init__(self, config: PlaneRotationConfig, context=None) -> None:

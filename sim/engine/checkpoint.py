@@ -203,9 +203,10 @@ def _save_arrays(key, record, arrays, js, name):
 
 
 def _load_arrays(state, name, key, arrays, js):
-    record = getattr(state, name)
+    record = getattr(state, name)  # a record of per-satellite arrays, restored in place
     for fd in fields(record):
-        setattr(record, fd.name, _array_like(arrays[f"{key}.{fd.name}"], getattr(record, fd.name), f"{key}.{fd.name}"))
+        current = getattr(record, fd.name)
+        current[...] = _array_like(arrays[f"{key}.{fd.name}"], current, f"{key}.{fd.name}")
 
 
 def _save_json(key, value, arrays, js, name):

@@ -31,24 +31,20 @@ import numpy as np
 
 from sim.engine.events import EventQueue
 from sim.engine.fleet import Fleet
+from sim.forces.atmosphere import LocalFit
 
 
 def _codec(name: str, **kw):
     return field(metadata={"codec": name}, **kw)
 
 
-@dataclass
-class DensityFits:
-    """Each satellite's local density fit ``ln rho = c0 + c1 dh + c2 dh^2`` with ``dh = h - h_ref_m`` (the
-    atmosphere's ``local_fit``, :mod:`sim.forces.atmosphere`), valid over ``[valid_lo_m, valid_hi_m]`` of
-    altitude until ``valid_until_s`` (s since the epoch); refreshed when a satellite leaves either. Shapes (n,)."""
+@dataclass(frozen=True)
+class DensityFits(LocalFit):
+    """The fleet's current density fits: the atmosphere's :class:`sim.forces.atmosphere.LocalFit` of every
+    satellite (``ln rho = c0 + c1 dh + c2 dh^2``, ``dh = h - h_ref_m``, over ``[valid_lo_m, valid_hi_m]`` of
+    altitude), each valid until its own ``valid_until_s`` (s since the epoch); refreshed when a satellite
+    leaves either. Shapes (n,); the arrays are updated in place (refits, :meth:`expire`, checkpoint restore)."""
 
-    h_ref_m: np.ndarray
-    c0: np.ndarray
-    c1_per_m: np.ndarray
-    c2_per_m2: np.ndarray
-    valid_lo_m: np.ndarray
-    valid_hi_m: np.ndarray
     valid_until_s: np.ndarray
 
     @staticmethod

@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from policies.plane_rotation import PlanError, PlannerOptions, RevisitProblem, impulsive_optimum, plan_revisit
+from policies.plane_rotation import PlannerOptions, RevisitProblem, impulsive_optimum, plan_revisit
 from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS, G0_MPS2, EarthModel
-from sim.core.errors import KeepsimError, ScenarioError
+from sim.core.errors import KeepsimError, PlanError, ScenarioError
 from sim.core.time import parse_epoch_utc
 from sim.io.schema.types import REQUIRED, Field, Section
 from sim.io.text import ReadMessages, parse_text, read_text

@@ -56,7 +56,7 @@ from sim.engine import (
     verify_parts,
 )
 from sim.forces.third_body import BODIES
-from sim.io.scenario import apply_overrides, load_scenario
+from sim.io.scenario import Scenario, apply_overrides, load_scenario
 from sim.io.text import nesting_message
 from sim.jobs.assemble import build_setup
 from sim.jobs.outpaths import check_output_dir, check_output_file
@@ -166,11 +166,14 @@ def _resume_refusals(scenario_path, years, policy, seed) -> None:
                            "uninterrupted run); drop them, or start a new run with --out")
 
 
-def run(scenario_path: str | Path | None, out_dir: str | Path, *, years: float | None = None,
+def run(scenario_path: str | Path | Scenario | None, out_dir: str | Path, *, years: float | None = None,
         policy: str | None = None, seed: int | None = None, rrd: str | None = None, spawn: bool = False,
         resume: bool = False, progress: bool | None = None, stop_after_samples: int | None = None,
         overwrite: bool = False, allow_plugin: bool = False, spawn_bind: str = "127.0.0.1") -> dict:
     """Run (or resume) a scenario and write the output directory; returns the summary document.
+
+    ``scenario_path`` is a scenario file, or a :class:`sim.io.scenario.Scenario` already loaded with
+    :func:`load_run_scenario` (used as it is; ``None`` with ``resume``).
 
     ``stop_after_samples`` interrupts the run after that many samples (tests use it to simulate a kill).
     ``overwrite`` writes into a non-empty directory that is not a keepsim run (or over an unfinished one);
@@ -196,7 +199,14 @@ def run(scenario_path: str | Path | None, out_dir: str | Path, *, years: float |
             raise KeepsimError(f"{out}: not a keepsim run directory (no {MARKER_NAME} or run.json)")
         lock = DirLock(out)
     else:
-        scenario = load_run_scenario(scenario_path, years=years, policy=policy, seed=seed)
+        if isinstance(scenario_path, Scenario):  # loaded and validated by the caller (a sweep task): not read again
+            scenario = scenario_path
+            if years is not None or policy is not None or seed is not None:
+                scenario = apply_overrides(scenario, years=years, policy=policy, seed=seed,
+                                           validate_policy=validate_policy_table)
+            scenario_path = scenario.source_path
+        else:
+            scenario = load_run_scenario(scenario_path, years=years, policy=policy, seed=seed)
         _check_plugin(scenario.policy.kind, allow_plugin,
                       "--policy" if policy is not None else f"{scenario_path}: policy.kind")
         _validate_active_policy(scenario, allow_plugin)

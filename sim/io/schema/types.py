@@ -57,7 +57,7 @@ class _Required:
 #: Default of a key that must be given (when its ``when`` condition holds).
 REQUIRED: Any = _Required()
 
-KINDS = ("float", "int", "bool", "str", "epoch", "path", "floats", "strs")
+KINDS = ("float", "int", "bool", "str", "epoch", "path", "floats", "strs", "float_rows")
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,8 @@ class Field:
     key : the key as documented, unit suffix included (``"altitude_km"``).
     kind : ``float`` (int or float), ``int``, ``bool``, ``str``, ``epoch`` (ISO-8601 UTC string or
         TOML date-time), ``path`` (relative to the scenario file; must exist), ``floats`` (array of
-        numbers, ``length`` long), ``strs`` (array of strings).
+        numbers, ``length`` long), ``strs`` (array of strings), ``float_rows`` (a list of rows of ``length``
+        numbers; policy tables only).
     doc : one-line description for the reference.
     default : a value in the declared unit, ``None`` (optional, absent stays ``None``) or
         :data:`REQUIRED`.

@@ -198,7 +198,7 @@ def run_task(task: Task, keep_dir: str | None = None) -> dict:
             shutil.rmtree(run_dir)
         scenario = load_run_scenario(path, policy=task.policy)
         fidelity = str(getattr(scenario.force_model, "fidelity", None) or "numerical")
-        summary = run(path, run_dir, policy=task.policy, progress=False)
+        summary = run(scenario, run_dir, progress=False)  # loaded (and its policy validated) once, above
         return run_row(summary, run_dir, key=task.key, sample=task.sample, policy=task.policy, seed=task.seed,
                        fidelity=fidelity, params=task.params)
     finally:
