@@ -79,6 +79,9 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--years", type=float, help="override the scenario duration, years")
     parser.add_argument("--keep-runs", action="store_true", help="keep each run's directory under DIR/run_dirs/")
     parser.add_argument("--retries", type=int, default=2, help="reruns of a task that raised (default 2)")
+    parser.add_argument("--allow-plugin", action="store_true",
+                        help="allow 'module:Class' plugin policies: keepsim (and every worker) imports and runs that "
+                             "Python code")
     return parser
 
 

@@ -242,7 +242,6 @@ def _start(scenario, scenario_path, out, rrd, spawn, viewer, spawn_bind, progres
            allow_plugin) -> dict:
     import tomli_w
 
-
     fm = scenario.force_model
     opts = {"policy": scenario.policy.kind, "seed": scenario.seed, "rrd": rrd, "source": str(scenario_path),
             "force_model": {"third_body": [b for b in BODIES if b in (fm.third_body or ())],  # validated on load

@@ -173,7 +173,6 @@ def write_outputs(out, rows: list[dict], cdms: list) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cols = ("screened_t_ns", "primary_id", "secondary_id", "tca_ns", "miss_m", "miss_r_m", "miss_t_m", "miss_n_m",

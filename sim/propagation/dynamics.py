@@ -203,7 +203,6 @@ class Dynamics:
         shadow monitor's right-hand side and the step-cutting event expressions (None and [] without SRP)."""
         import heyoka as hy
 
-
         p = {n: hy.par[i] for i, n in enumerate(self.par_names)}
         t_tt = p[EPHEMERIS_TIME_PAR] + hy.time
         rot = [p[n] for n in tb.ROTATION_PARS]

@@ -237,3 +237,23 @@ def test_the_dask_cluster_has_no_dashboard_and_listens_on_loopback():
             with pytest.raises(urllib.error.HTTPError) as err:
                 urllib.request.urlopen(f"http://{host}:{port}/status", timeout=10)
             assert err.value.code == 404
+
+
+def test_sweep_runs_a_plugin_only_with_allow_plugin(tmp_path, plugin, capsys):
+    """``keepsim sweep`` refuses a plugin policy before any work unless ``--allow-plugin``; a task given the
+    permission runs it (in-process here, as a Dask worker would)."""
+    from sim.jobs.sweep.job import plan_sweep, run_task
+
+    path = scenario(tmp_path)
+    argv = ["sweep", str(path), "--samples", "1", "--policies", "deadband,evil_plugin:Quiet", "--out",
+            str(tmp_path / "sw")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--policies: 'evil_plugin:Quiet' is a plugin policy" in err and "--allow-plugin" in err
+    assert not plugin.exists() and not (tmp_path / "sw").exists()  # refused before anything ran or was written
+    task = next(t for t in plan_sweep(path, 1, policies="deadband,evil_plugin:Quiet").tasks if ":" in t.policy)
+    with pytest.raises(KeepsimError, match="--allow-plugin"):
+        run_task(task)
+    assert not plugin.exists()
+    row = run_task(task, allow_plugin=True)
+    assert plugin.exists() and row["policy"] == "evil_plugin:Quiet"

@@ -190,7 +190,6 @@ def oem_segments(samples, manoeuvres, epoch, *, frame: str = "TEME", split: bool
     """
     import numpy as np
 
-
     if frame not in FRAMES:
         raise ValueError(f"frame: must be one of {', '.join(FRAMES)}, got {frame!r}")
     if not (math.isfinite(tolerance_m) and tolerance_m > 0):
@@ -236,7 +235,6 @@ def opm_documents(samples, manoeuvres, epoch, *, frame: str = "TEME") -> dict:
     """One :class:`sim.io.ccsds.Opm` per satellite: state/mass at its first active sample, executed manoeuvres."""
     import numpy as np
 
-
     epoch = np.datetime64(epoch, "ns")
     executed = manoeuvres[manoeuvres["status"] == "executed"] if len(manoeuvres) else manoeuvres
     by_sat = dict(list(executed.groupby("sat_id", sort=False))) if len(executed) else {}
@@ -264,7 +262,6 @@ def opm_documents(samples, manoeuvres, epoch, *, frame: str = "TEME") -> dict:
 
 def _csv_text(manoeuvres, epoch) -> str:
     import numpy as np
-
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -324,7 +321,6 @@ def export_run(run_dir, *, oem_dir=None, opm_dir=None, csv_path=None, frame: str
     run, or an output that cannot be written.
     """
     import numpy as np
-
 
     if oem_dir is None and opm_dir is None and csv_path is None:
         raise KeepsimError("give at least one of --oem OUTDIR, --opm OUTDIR, --csv FILE")

@@ -55,7 +55,6 @@ def propagate_gravity(state: np.ndarray, dt_s: float, zonals_max_degree: int = 2
     ``[force_model]``; ``j2=False``: point mass), DOP853 at rtol 1e-12. No drag, Sun or Moon."""
     from scipy.integrate import solve_ivp
 
-
     zonals = EarthModel().with_zonals(int(zonals_max_degree)).zonals if j2 else {}
     jj = EARTH_J2 if j2 else 0.0
     s0 = np.asarray(state, dtype=float)

@@ -40,7 +40,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from policies.base import validate_policy_table
+from policies.base import is_plugin, validate_policy_table
 from sim.core.errors import ConfigError, KeepsimError, ScenarioError
 from sim.engine import fingerprint
 from sim.io.scenario import apply_overrides, load_scenario_text
@@ -49,13 +49,13 @@ from sim.jobs.progress import Progress
 from sim.jobs.run import load_run_scenario, run, toml_safe
 from sim.jobs.sweep.spec import bind, draw, parse_varies, run_seed, variant
 from sim.jobs.sweep.table import (
-    clean_temporaries,
     finished_keys,
     plot_distribution,
     read_runs,
+    remove_unfinished_parts,
     row_schema,
     run_row,
-    summarise,
+    summarise_sweep,
     write_part,
     write_summary,
 )
@@ -79,7 +79,7 @@ class Task:
 
 
 @dataclass(frozen=True)
-class Plan:
+class SweepPlan:
     """A validated sweep: every task, the table schema, the fingerprint of what the sweep is."""
 
     name: str
@@ -133,14 +133,13 @@ def _record(b, value):
 
 
 def plan_sweep(scenario: str | Path, samples: int, vary=None, policies=DEFAULT_POLICIES, seed: int = 0,
-               years: float | None = None) -> Plan:
+               years: float | None = None) -> SweepPlan:
     """Validate everything a sweep needs and build its tasks (no simulation runs).
 
     Every sample's variant is loaded and validated here, so a bad draw is reported before any work, as a
     one-line :class:`sim.core.errors.ConfigError` naming the option.
     """
     import tomli_w
-
 
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ConfigError("--samples", f"must be an integer >= 1, got {samples!r}")
@@ -173,21 +172,21 @@ def plan_sweep(scenario: str | Path, samples: int, vary=None, policies=DEFAULT_P
         for p in pols:
             tasks.append(Task(run_key(i, p), i, p, d["scenario"]["seed"], text, params))
     fp = fingerprint({"scenario": resolved, "vary": [v.text for v in varies], "seed": seed})
-    return Plan(name=base.name, source=str(scenario), samples=samples, policies=pols, seed=seed, years=years,
+    return SweepPlan(name=base.name, source=str(scenario), samples=samples, policies=pols, seed=seed, years=years,
                 vary=tuple(v.text for v in varies), tasks=tuple(sorted(tasks, key=lambda t: t.key)),
                 param_types={b.vary.column: _param_type(b) for b in bound}, fingerprint=fp)
 
 
 # -- the task each worker runs -----------------------------------------------------------------------------
-def run_task(task: Task, keep_dir: str | None = None) -> dict:
-    """Run one variant in this process and return its row (runs in the Dask workers).
+def run_task(task: Task, keep_dir: str | None = None, allow_plugin: bool = False) -> dict:
+    """Run one variant in this process and return its row (runs in the Dask workers); ``allow_plugin``: the
+    user passed ``--allow-plugin`` (a ``module:Class`` policy is imported in the worker).
 
     The run directory is a temporary one, deleted once the row is extracted, unless ``keep_dir`` is given
     (then it is emptied first: a rerun after a killed worker starts clean).
     """
     import shutil
     import tempfile
-
 
     tmp = Path(tempfile.mkdtemp(prefix=f"keepsim-sweep-{task.key}-"))
     try:
@@ -198,7 +197,8 @@ def run_task(task: Task, keep_dir: str | None = None) -> dict:
             shutil.rmtree(run_dir)
         scenario = load_run_scenario(path, policy=task.policy)
         fidelity = str(getattr(scenario.force_model, "fidelity", None) or "numerical")
-        summary = run(scenario, run_dir, progress=False)  # loaded (and its policy validated) once, above
+        # the scenario is loaded (and its policy validated) once, here
+        summary = run(scenario, run_dir, progress=False, allow_plugin=allow_plugin)
         return run_row(summary, run_dir, key=task.key, sample=task.sample, policy=task.policy, seed=task.seed,
                        fidelity=fidelity, params=task.params)
     finally:
@@ -255,7 +255,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, connect_timeout_
         cluster.close()
 
 
-def _prepare_out(out: Path, plan: Plan) -> None:
+def _prepare_out(out: Path, plan: SweepPlan) -> None:
     meta_path = out / "sweep.json"
     if meta_path.exists():
         try:
@@ -268,25 +268,24 @@ def _prepare_out(out: Path, plan: Plan) -> None:
     elif out.exists() and any(out.iterdir()):
         raise ConfigError("--out", f"{out} exists and is not a sweep directory (no sweep.json); choose another")
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    clean_temporaries(out / "runs")
+    remove_unfinished_parts(out / "runs")
     meta = {"fingerprint": plan.fingerprint, "scenario": plan.source, "name": plan.name, "vary": list(plan.vary),
             "seed": plan.seed, "years": plan.years, "samples": plan.samples, "policies": list(plan.policies)}
 
     write_summary(meta, meta_path)
 
 
-def _execute(client, plan: Plan, todo: list[Task], out: Path, keep_runs: bool, retries: int,
-             progress: bool) -> list[tuple[str, str]]:
+def _execute(client, plan: SweepPlan, todo: list[Task], out: Path, keep_runs: bool, retries: int,
+             progress: bool, allow_plugin: bool) -> list[tuple[str, str]]:
     """Submit ``todo``, write each row as its run finishes; returns the failures ``(key, message)``."""
     from distributed import as_completed
-
 
     schema = row_schema(plan.param_types)
     runs_dir = out / "runs"
     futures = {}
     for t in todo:
         keep = str((out / "run_dirs" / t.key).resolve()) if keep_runs else None
-        fut = client.submit(run_task, t, keep, key=f"keepsim-sweep-{plan.fingerprint[:12]}-{t.key}",
+        fut = client.submit(run_task, t, keep, allow_plugin, key=f"keepsim-sweep-{plan.fingerprint[:12]}-{t.key}",
                             retries=retries, pure=False)
         futures[fut] = t
 
@@ -313,7 +312,7 @@ def _execute(client, plan: Plan, todo: list[Task], out: Path, keep_runs: bool, r
 def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[str, str] | None = None,
               policies: Iterable[str] | str = DEFAULT_POLICIES, out: str | Path = "sweep",
               scheduler: str | None = None, workers: int = 2, seed: int = 0, years: float | None = None, *,
-              keep_runs: bool = False, retries: int = 2, progress: bool = False):
+              keep_runs: bool = False, retries: int = 2, progress: bool = False, allow_plugin: bool = False):
     """Run (or finish) a Monte Carlo sweep; returns the runs table (``DIR/runs.parquet``) as a DataFrame.
 
     Parameters
@@ -331,6 +330,8 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
     retries : times Dask reruns a task that raised.
     progress : a progress bar of the finished runs on stderr when it is a terminal (failures are
         printed either way).
+    allow_plugin : a ``module:Class`` policy may run (it is code: the workers import it); refused before
+        any run otherwise.
 
     Raises
     ------
@@ -343,6 +344,10 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
     t0 = time.perf_counter()
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ConfigError("--retries", f"must be an integer >= 0, got {retries!r}")
+    for kind in _policies(policies):
+        if is_plugin(kind) and not allow_plugin:  # refused before anything is loaded or imported
+            raise ConfigError("--policies", f"{kind!r} is a plugin policy (Python code keepsim would import); "
+                                            "pass --allow-plugin to run it (only for code you trust)")
     plan = plan_sweep(scenario, samples, vary, policies, seed, years)
     out = Path(out)
     _prepare_out(out, plan)
@@ -351,7 +356,7 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
     failures = []
     if todo:
         with dask_client(scheduler, workers) as client:
-            failures = _execute(client, plan, todo, out, keep_runs, retries, progress)
+            failures = _execute(client, plan, todo, out, keep_runs, retries, progress, allow_plugin)
     table = read_runs(out / "runs", plan.keys, row_schema(plan.param_types))
     _write_table(table, out / "runs.parquet")
     df = table.to_pandas()
@@ -360,7 +365,7 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
             "seed": plan.seed, "years": plan.years, "vary": list(plan.vary), "n_runs": len(plan.tasks),
             "n_finished": int(len(df)), "n_run_now": len(todo) - len(failures), "n_failed": len(failures),
             "wall_time_s": wall, "run_wall_time_s_total": float(df["wall_time_s"].sum()) if len(df) else 0.0}
-    write_summary(summarise(df, list(plan.policies), meta), out / "summary.json")
+    write_summary(summarise_sweep(df, list(plan.policies), meta), out / "summary.json")
     if len(df):
         plot_distribution(df, list(plan.policies), out / "dv_distribution.png",
                           title=f"{plan.name}: {plan.samples} samples")
@@ -395,7 +400,7 @@ def sweep_main(args: argparse.Namespace) -> int:
     try:
         run_sweep(args.scenario, args.samples, args.vary, args.policies, args.out, scheduler=args.scheduler,
                   workers=args.workers, seed=args.seed, years=args.years, keep_runs=args.keep_runs,
-                  retries=args.retries, progress=True)
+                  retries=args.retries, progress=True, allow_plugin=args.allow_plugin)
         rc = 0
     except SweepFailed as exc:
         print(f"keepsim sweep: {exc}", file=sys.stderr)

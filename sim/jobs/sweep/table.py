@@ -125,7 +125,8 @@ def finished_keys(runs_dir: Path) -> set[str]:
     return {p.name[len("part-"):-len(".parquet")] for p in runs_dir.glob("part-*.parquet")}
 
 
-def clean_temporaries(runs_dir: Path) -> None:
+def remove_unfinished_parts(runs_dir: Path) -> None:
+    """Remove the ``*.tmp`` part files a killed worker left (a part is renamed into place only when complete)."""
     for p in runs_dir.glob("*.tmp"):
         p.unlink(missing_ok=True)
 
@@ -158,7 +159,7 @@ def _pcts(x: np.ndarray) -> dict:
     return out | {"mean": float(x.mean()), "min": float(x.min()), "max": float(x.max())}
 
 
-def summarise(df, policies: list[str], meta: dict) -> dict:
+def summarise_sweep(df, policies: list[str], meta: dict) -> dict:
     """The ``summary.json`` document of a sweep (``df``: the runs table as a DataFrame).
 
     Per policy: runs, the percentiles of the fleet-mean dv per satellite per year over runs

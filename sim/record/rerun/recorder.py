@@ -74,7 +74,6 @@ def find_viewer() -> str:
     import shutil
     import sys
 
-
     exe = shutil.which("rerun")
     if exe is None:
         beside = Path(sys.executable).parent / "rerun"
@@ -100,7 +99,6 @@ def check_bind(bind: str):
     ``--spawn-bind`` if it is not one."""
     import ipaddress
 
-
     try:
         return ipaddress.ip_address(bind)
     except ValueError:
@@ -115,7 +113,6 @@ def spawn_viewer(executable: str | None = None, bind: str = "127.0.0.1", port: i
     can reach it.
     """
     import subprocess
-
 
     ip = check_bind(bind)
     host = "127.0.0.1" if ip.is_unspecified else ("[" + bind + "]" if ip.version == 6 else bind)
