@@ -74,7 +74,7 @@ def shell_24(years: float) -> None:
     print(f"== 24-satellite shell x {years:g} years (compare, {wall:.1f} s) ==")
     cols = ["policy", "dv_per_sat_per_year_mps", "dv_corrected_per_sat_per_year_mps", "drag_dv_per_sat_per_year_mps",
             "fallback_plans", "manoeuvres_per_sat_per_year",
-            "max_abs_along_track_dev_m", "time_in_box_fraction"]
+            "max_abs_dev_along_track_m", "time_in_box_fraction"]
     print(table[cols].to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     # the raw figure depends on where the window ends (a group raise just before the end is paid, its orbit
     # not yet used); the policies are compared on the budget corrected for the change of the orbit

@@ -62,9 +62,9 @@ def _case(third_body: bool, years: float, out: Path) -> dict:
     return {"wall_s": wall, "dv_t": float(np.abs(m["dv_t_mps"]).sum()) / yrs,
             "dv_n": float(np.abs(m["dv_n_mps"]).sum()) / yrs, "dv": tsx["dv_total_mps"] / yrs,
             "drag": tsx["drag_dv_mps"] / yrs, "n_man": len(m),
-            "tube_max_m": float(s["dev_ground_track_dev_m"].max()),
+            "tube_max_m": float(s["dev_ground_track_m"].max()),
             "tube_rms_m": float(np.sqrt(np.mean(s["dev_ground_track_rms_m"] ** 2))),
-            "along_max_m": float(np.abs(s["dev_along_track_dev_m"]).max()),
+            "along_max_m": float(np.abs(s["dev_along_track_m"]).max()),
             "a_m": float(s["mean_a_m"].iloc[0]), "i_rad": float(s["mean_i_rad"].iloc[0]),
             "e": float(np.hypot(s["mean_ex"].iloc[0], s["mean_ey"].iloc[0]))}
 

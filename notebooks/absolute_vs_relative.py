@@ -53,7 +53,7 @@ print(f"{HORIZON_YEARS} years, outputs in {OUT}")
 table = compare(bundled_scenario(), POLICIES, OUT, years=HORIZON_YEARS)
 cols = ["rank", "policy", "dv_corrected_per_sat_per_year_mps", "dv_per_sat_per_year_mps",
         "drag_dv_per_sat_per_year_mps", "drag_floor_nominal_per_sat_per_year_mps", "mean_altitude_avg_km",
-        "manoeuvres_per_sat_per_year", "max_abs_along_track_dev_m", "time_in_box_fraction", "fallback_plans"]
+        "manoeuvres_per_sat_per_year", "max_abs_dev_along_track_m", "time_in_box_fraction", "fallback_plans"]
 table[cols]
 
 # %% [markdown]
@@ -106,7 +106,7 @@ fig, axes = plt.subplots(1, 2, figsize=(11, 4))
 for label in table["policy"]:
     s = read_table(OUT / label, "samples")
     s = s[s["status"] == "active"]
-    env = s.groupby("t_ns")["dev_along_track_dev_m"].agg(["min", "max"]) / 1e3
+    env = s.groupby("t_ns")["dev_along_track_m"].agg(["min", "max"]) / 1e3
     axes[0].fill_between(env.index / 86400e9, env["min"], env["max"], alpha=0.3, label=label)
     alt = s.groupby("t_ns")["altitude_m"].mean() / 1e3
     axes[1].plot(alt.index / 86400e9, alt, label=label)

@@ -13,7 +13,7 @@ state it can save and restore (``get_state`` / ``set_state``, JSON-able) so a re
 Input                  ``FleetView``: time, ids, status, navigation state, osculating and mean elements,
                        masses, propellant, Isp, thrust, nominal slots; ``PolicyContext`` at construction.
 Output                 ``Plan``: impulses (sat_id, t_ns, dv_r/t/n_mps, kind, policy[, u_rad]) and finite burns.
-Tracked                ``{"along_track_dev_m": (n,), ...}`` and boxes ``{"along_track_dev_m": half_width}``.
+Tracked                ``{"along_track_m": (n,), ...}`` and boxes ``{"along_track_m": half_width}``.
 =====================  ===========================================================================
 
 Configs are frozen dataclasses declared with :class:`sim.io.schema.types.Field` entries, the vocabulary of

@@ -273,7 +273,7 @@ class FormationPolicy(DeputyKeeping, FormationBurns, PolicyBase):
         b = self.breakup
         if b.get("by") == self.chief and "chief_alpha_shift_rad" not in b and now >= b["resume_chief_ns"]:
             # the chief's slot moves to where the break-up left it (it must not drift back to the deputy)
-            along = self.chief_policy.tracked(self._chief_view(view))["along_track_dev_m"][0]
+            along = self.chief_policy.tracked(self._chief_view(view))["along_track_m"][0]
             b["chief_alpha_shift_rad"] = float(along / view.nominal_mean[self.kc, 0])
             self._events.append(("formation_chief_slot_moved", f"{self.chief}: keeping reference moved "
                                  f"{along:.0f} m along-track after the break-up", self.chief))

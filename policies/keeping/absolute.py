@@ -8,20 +8,20 @@ Held deviations (mean elements, :mod:`policies.keeping.model`; code names -> key
 - semi-major-axis and eccentricity-vector boxes (``sma_window_km``, ``ecc_window``; optional);
 - inclination and RAAN boxes (``incl_window_deg``, ``raan_window_deg``; optional; corrected by normal burns at
   the right node), or for a sun-synchronous orbit a box on the local time of the ascending node against the
-  MEAN Sun (``ltan_window_s``): ``ltan_dev_s`` is the mean-solar LTAN of the satellite's mean RAAN now minus
+  MEAN Sun (``ltan_window_s``): ``ltan_s`` is the mean-solar LTAN of the satellite's mean RAAN now minus
   its nominal slot's at the epoch (:func:`sim.kernels.sun.ltan_deviation_s`). For those satellites (nominal
   mean node rate the Sun's mean motion within 1 %, :func:`sim.kernels.sun.is_sun_synchronous`) the reference
   RAAN moves with the mean Sun, not with the J2 rate, and the reference's mean latitude takes the opposite
   ``cos i`` share so that the along-track reference is unchanged (:class:`policies.keeping.reference.LtanReference`);
   the planner's node drift is then the satellite's zonal node rate (plus the year-mean lunisolar one, when
   the run has third bodies) minus ``n_sun``, so a slot whose node rate differs from the Sun's is seen to drift
-  in LTAN. For other satellites ``ltan_dev_s`` is the RAAN deviation from the J2-moved slot, in seconds of
+  in LTAN. For other satellites ``ltan_s`` is the RAAN deviation from the J2-moved slot, in seconds of
   hour angle;
 - the ground-track box for repeat-ground-track orbits (``ground_track_tube_m``): the distance of the ground
   track from the reference's Earth-fixed track at every latitude
   (:func:`policies.keeping.model.ground_track_offset_m`, from ``di``, ``draan`` and the along-track (time)
   offset turned into longitude by the Earth's rotation), held inside ``+/- ground_track_tube_m`` at six
-  arguments of latitude per check; tracked as its largest value over the orbit (``ground_track_dev_m``,
+  arguments of latitude per check; tracked as its largest value over the orbit (``ground_track_m``,
   boxed) and its RMS over the orbit (``ground_track_rms_m``).
 
 The planning (who is due, the L1 plans, their horizons, the J2 coupling, the node calibration, the burn
@@ -61,8 +61,8 @@ class AbsolutePolicy(PolicyBase):
     """Hold each satellite in its own slot (see the module docstring).
 
     ==============  =======================================================================
-    Tracks          ``along_track_dev_m`` (+ ``a_dev_m``, ``ex_dev``/``ey_dev``, ``i_dev_rad``,
-                    ``raan_dev_rad``, ``ltan_dev_s``, ``ground_track_dev_m`` when configured)
+    Tracks          ``along_track_m`` (+ ``a_m``, ``ex``/``ey``, ``i_rad``,
+                    ``raan_rad``, ``ltan_s``, ``ground_track_m`` when configured)
     Plans           tangential (and normal, with i/RAAN/LTAN/ground-track boxes) impulses at reference phases
     ==============  =======================================================================
     """

@@ -30,29 +30,29 @@ PLANE_HORIZON_MAX_S = 365.25 * 86400.0
 def tracked_deviations(view: FleetView, ref: np.ndarray, boxes: KeepingBoxes, ltan: LtanReference | None
                        ) -> dict[str, np.ndarray]:
     """The deviations (n,) of the satellites' mean elements from their references ``ref`` (n, 6) that the
-    boxes hold, by ``dev_*`` column name: ``along_track_dev_m`` always, the others when their box is held;
-    with the ground-track box, its largest value over the orbit (``ground_track_dev_m``) and its RMS
+    boxes hold, by ``dev_*`` column name: ``along_track_m`` always, the others when their box is held;
+    with the ground-track box, its largest value over the orbit (``ground_track_m``) and its RMS
     (``ground_track_rms_m``)."""
     m = view.mean_nonsingular
     d_alpha, d_raan = wrap_pi(m[:, 5] - ref[:, 5]), wrap_pi(m[:, 4] - ref[:, 4])
     along = ref[:, 0] * (d_alpha + np.cos(ref[:, 3]) * d_raan)
-    out = {"along_track_dev_m": along}
+    out = {"along_track_m": along}
     if boxes.a_m is not None:
-        out["a_dev_m"] = m[:, 0] - ref[:, 0]
+        out["a_m"] = m[:, 0] - ref[:, 0]
     if boxes.ecc is not None:
-        out["ex_dev"] = m[:, 1] - ref[:, 1]
-        out["ey_dev"] = m[:, 2] - ref[:, 2]
+        out["ex"] = m[:, 1] - ref[:, 1]
+        out["ey"] = m[:, 2] - ref[:, 2]
     if boxes.i_rad is not None:
-        out["i_dev_rad"] = m[:, 3] - ref[:, 3]
+        out["i_rad"] = m[:, 3] - ref[:, 3]
     if boxes.raan_rad is not None:
-        out["raan_dev_rad"] = d_raan
+        out["raan_rad"] = d_raan
     if boxes.ltan_s is not None:
-        out["ltan_dev_s"] = ltan.deviation_s(m[:, 4], d_raan, view.epoch, view.t_s)
+        out["ltan_s"] = ltan.deviation_s(m[:, 4], d_raan, view.epoch, view.t_s)
     if boxes.ground_track_m is not None:
         n = np.sqrt(view.earth.mu_m3ps2 / ref[:, 0] ** 3)
         u = np.linspace(0.0, np.pi, 36, endpoint=False)  # over half an orbit (the other half mirrors it)
         cross = ground_track_offset_m(along, m[:, 3] - ref[:, 3], d_raan, ref[:, 0], ref[:, 3], n, u, view.earth)
-        out["ground_track_dev_m"] = np.max(np.abs(cross), axis=-1)
+        out["ground_track_m"] = np.max(np.abs(cross), axis=-1)
         out["ground_track_rms_m"] = np.sqrt(np.mean(cross * cross, axis=-1))
     return out
 

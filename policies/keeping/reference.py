@@ -134,7 +134,7 @@ class LtanReference:
         return out
 
     def deviation_s(self, raan_rad: np.ndarray, d_raan_rad: np.ndarray, epoch, t_s: float) -> np.ndarray:
-        """``ltan_dev_s`` (n,): mean-solar LTAN minus the nominal's at the epoch where sun-synchronous, else the
+        """``ltan_s`` (n,): mean-solar LTAN minus the nominal's at the epoch where sun-synchronous, else the
         RAAN deviation ``d_raan_rad`` from the J2-moved slot in seconds of hour angle."""
 
         out = np.asarray(d_raan_rad, dtype=float) * 86400.0 / (2 * np.pi)

@@ -68,7 +68,7 @@ class RelativePolicy(PolicyBase):
     """Hold the configuration (phase and RAAN spacing) of each shell; let the common mode drift.
 
     ==============  =======================================================================
-    Tracks          ``along_track_dev_m`` (phase relative to the configuration), ``raan_dev_rad``
+    Tracks          ``along_track_m`` (phase relative to the configuration), ``raan_rad``
                     (if ``raan_box_deg``), ``common_altitude_m`` (not boxed)
     Plans           prograde differential tangential (and normal) impulses; at the band floor one
                     Hohmann pair per satellite (its share of the raise + its spacing correction)

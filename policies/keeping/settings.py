@@ -47,10 +47,10 @@ class KeepingBoxes:
 
     def tracked(self) -> dict[str, float]:
         """The boxes by tracked-deviation name (the ``dev_*`` columns of the samples), in the columns' order."""
-        out = {"along_track_dev_m": self.along_track_m}
-        for key, val in (("a_dev_m", self.a_m), ("ex_dev", self.ecc), ("ey_dev", self.ecc), ("i_dev_rad", self.i_rad),
-                         ("raan_dev_rad", self.raan_rad), ("ltan_dev_s", self.ltan_s),
-                         ("ground_track_dev_m", self.ground_track_m)):
+        out = {"along_track_m": self.along_track_m}
+        for key, val in (("a_m", self.a_m), ("ex", self.ecc), ("ey", self.ecc), ("i_rad", self.i_rad),
+                         ("raan_rad", self.raan_rad), ("ltan_s", self.ltan_s),
+                         ("ground_track_m", self.ground_track_m)):
             if val is not None:
                 out[key] = val
         return out

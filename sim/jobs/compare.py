@@ -115,9 +115,9 @@ def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
     box = None
     tib = [s["time_in_box_fraction"] for s in sats if s.get("time_in_box_fraction") is not None]
     dev = np.array([np.nan])
-    if "dev_along_track_dev_m" in samples:
-        box = summary.get("boxes", {}).get("along_track_dev_m")
-        dev = _after_acquisition(samples[samples["status"] == "active"], "dev_along_track_dev_m", box)
+    if "dev_along_track_m" in samples:
+        box = summary.get("boxes", {}).get("along_track_m")
+        dev = _after_acquisition(samples[samples["status"] == "active"], "dev_along_track_m", box)
     return {
         "policy": policy,
         "satellites": n,
@@ -136,8 +136,8 @@ def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
         "drag_floor_nominal_per_sat_per_year_mps": _mean_of(sats, "drag_floor_nominal_mps") / years,
         "mean_altitude_avg_km": _mean_of(sats, "mean_altitude_avg_km"),
         "mean_altitude_end_km": _mean_of(sats, "mean_altitude_end_km"),
-        "max_abs_along_track_dev_m": float(np.nanmax(dev)),
-        "p99_abs_along_track_dev_m": float(np.nanpercentile(dev, 99)),
+        "max_abs_dev_along_track_m": float(np.nanmax(dev)),
+        "p99_abs_dev_along_track_m": float(np.nanpercentile(dev, 99)),
         "along_track_box_m": box,
         "time_in_box_fraction": float(np.mean(tib)) if tib else None,
         "reentered": int(summary["totals"].get("n_reentered", 0)),
@@ -272,11 +272,11 @@ def plot_comparison(out: Path, runs: dict[str, Path]) -> list[Path]:
     _time_axes(ax, "Fleet-mean cumulative delta-v, as flown", "cumulative delta-v per satellite (m/s)")
     paths.append(_save(fig, out / "cumulative_dv.png"))
 
-    tracked = {p: s for p, s in samples.items() if "dev_along_track_dev_m" in s}
+    tracked = {p: s for p, s in samples.items() if "dev_along_track_m" in s}
     if tracked:
         fig, ax = plt.subplots(figsize=PLOT_SIZE_IN)
         for policy, s in tracked.items():
-            g = s[s["status"] == "active"].groupby("t_ns")["dev_along_track_dev_m"]
+            g = s[s["status"] == "active"].groupby("t_ns")["dev_along_track_m"]
             t = g.min().index / 86400e9
             lo, hi = g.min().to_numpy() / 1e3, g.max().to_numpy() / 1e3
             band = ax.fill_between(t, lo, hi, alpha=0.25, label=f"{policy}: smallest to largest")
@@ -369,7 +369,7 @@ def compare_main(args) -> int:
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(table[["rank", "policy", "dv_corrected_per_sat_per_year_mps", "dv_per_sat_per_year_mps",
                      "drag_dv_per_sat_per_year_mps", "drag_floor_nominal_per_sat_per_year_mps",
-                     "mean_altitude_avg_km", "manoeuvres_per_sat_per_year", "max_abs_along_track_dev_m",
+                     "mean_altitude_avg_km", "manoeuvres_per_sat_per_year", "max_abs_dev_along_track_m",
                      "time_in_box_fraction"]]
               .to_string(index=False, float_format=lambda x: f"{x:.3f}"))
         for _, row in table.iterrows():

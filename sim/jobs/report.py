@@ -7,7 +7,7 @@ from __future__ import annotations
 #: only when some satellite has a value for it (the deadband policy tracks no along-track deviation).
 SUMMARY_COLUMNS = (("dv_total_mps", "dv (m/s)", 10, ".3f"), ("drag_dv_mps", "drag dv (m/s)", 15, ".3f"),
                    ("n_manoeuvres", "burns", 7, "d"), ("propellant_used_kg", "propellant (kg)", 17, ".3f"),
-                   ("max_abs_along_track_dev_m", "max |along-track| (m)", 23, ".0f"),
+                   ("max_abs_dev_along_track_m", "max |along-track| (m)", 23, ".0f"),
                    ("time_in_box_fraction", "time in box", 13, ".3f"))
 
 

@@ -35,7 +35,7 @@ def box_statistics(samples: pd.DataFrame, boxes: dict[str, float]) -> pd.DataFra
         if not cols or g.empty:
             row.update({"acquired_t_ns": None, "time_in_box_fraction": None})
             for c in cols:
-                row["max_abs_" + c[4:]] = None
+                row["max_abs_" + c] = None
             rows.append(row)
             continue
         inside = np.ones(len(g), dtype=bool)
@@ -45,13 +45,13 @@ def box_statistics(samples: pd.DataFrame, boxes: dict[str, float]) -> pd.DataFra
         if first is None:
             row.update({"acquired_t_ns": None, "time_in_box_fraction": 0.0})
             for c in cols:
-                row["max_abs_" + c[4:]] = float(np.nanmax(np.abs(g[c].to_numpy())))
+                row["max_abs_" + c] = float(np.nanmax(np.abs(g[c].to_numpy())))
         else:
             after = slice(first, None)
             row.update({"acquired_t_ns": int(g["t_ns"].to_numpy()[first]),
                         "time_in_box_fraction": float(inside[after].mean())})
             for c in cols:
-                row["max_abs_" + c[4:]] = float(np.nanmax(np.abs(g[c].to_numpy()[after])))
+                row["max_abs_" + c] = float(np.nanmax(np.abs(g[c].to_numpy()[after])))
         rows.append(row)
     out = pd.DataFrame(rows)
     if len(ids) and out.empty:
@@ -64,8 +64,8 @@ def orbit_change(samples: pd.DataFrame, ids, earth: EarthModel) -> pd.DataFrame:
 
     Columns: ``dv_a_mps``, ``dv_e_mps``, ``dv_plane_mps``, ``dv_orbit_change_mps`` (their sum, signed, m/s),
     ``mean_altitude_end_km`` and ``mean_altitude_avg_km`` (mean a - R_e at the last sample and its average
-    over the active samples, km). The eccentricity term needs ``dev_ex_dev``/``dev_ey_dev``; the plane term
-    uses ``dev_i_dev_rad``, ``dev_raan_dev_rad`` or ``dev_ltan_dev_s`` (node angle ``2 pi / 86400`` rad/s),
+    over the active samples, km). The eccentricity term needs ``dev_ex``/``dev_ey``; the plane term
+    uses ``dev_i_rad``, ``dev_raan_rad`` or ``dev_ltan_s`` (node angle ``2 pi / 86400`` rad/s),
     whichever the policy tracks. A satellite without active samples gets zeros and NaN altitudes.
     """
     cols = ("dv_a_mps", "dv_e_mps", "dv_plane_mps", "dv_orbit_change_mps", "mean_altitude_end_km",
@@ -86,19 +86,19 @@ def orbit_change(samples: pd.DataFrame, ids, earth: EarthModel) -> pd.DataFrame:
     a0 = first["mean_a_m"].to_numpy()
     dv_a = acc.dv_semi_major_axis_mps(a0, last["mean_a_m"].to_numpy(), mu)
     dv_e = np.zeros(len(sids))
-    if "dev_ex_dev" in act and "dev_ey_dev" in act:
-        de = [np.nan_to_num(t[["dev_ex_dev", "dev_ey_dev"]].to_numpy()) for t in (first, last)]
+    if "dev_ex" in act and "dev_ey" in act:
+        de = [np.nan_to_num(t[["dev_ex", "dev_ey"]].to_numpy()) for t in (first, last)]
         dv_e = acc.dv_eccentricity_mps(a0, de[0], de[1], mu)
     dv_p = np.zeros(len(sids))
-    has_i, has_node = "dev_i_dev_rad" in act, ("dev_raan_dev_rad" in act or "dev_ltan_dev_s" in act)
+    has_i, has_node = "dev_i_rad" in act, ("dev_raan_rad" in act or "dev_ltan_s" in act)
     if has_i or has_node:
         dp = []
         for t in (first, last):
-            di = np.nan_to_num(t["dev_i_dev_rad"].to_numpy()) if has_i else np.zeros(len(sids))
-            if "dev_raan_dev_rad" in act:
-                dn = np.nan_to_num(t["dev_raan_dev_rad"].to_numpy())
-            elif "dev_ltan_dev_s" in act:
-                dn = np.nan_to_num(t["dev_ltan_dev_s"].to_numpy()) * acc.LTAN_TO_NODE_RADPS
+            di = np.nan_to_num(t["dev_i_rad"].to_numpy()) if has_i else np.zeros(len(sids))
+            if "dev_raan_rad" in act:
+                dn = np.nan_to_num(t["dev_raan_rad"].to_numpy())
+            elif "dev_ltan_s" in act:
+                dn = np.nan_to_num(t["dev_ltan_s"].to_numpy()) * acc.LTAN_TO_NODE_RADPS
             else:
                 dn = np.zeros(len(sids))
             dp.append(acc.plane_deviation_rad(di, dn, t["mean_i_rad"].to_numpy()))
@@ -157,7 +157,7 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
     sats = []
     for k, sid in enumerate(fleet.ids):
         st = stats.loc[sid] if sid in stats.index else {}
-        along = st.get("max_abs_along_track_dev_m") if hasattr(st, "get") else None
+        along = st.get("max_abs_dev_along_track_m") if hasattr(st, "get") else None
         tib = st.get("time_in_box_fraction") if hasattr(st, "get") else None
         sats.append({
             "id": sid,
@@ -166,7 +166,7 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
             "drag_dv_mps": float(fleet.drag_dv_mps[k]),
             "propellant_used_kg": float(initial_mass_kg[k] - fleet.mass_kg[k]),
             "reentered": bool(fleet.status[k] == REENTERED),
-            "max_abs_along_track_dev_m": None if along is None or pd.isna(along) else float(along),
+            "max_abs_dev_along_track_m": None if along is None or pd.isna(along) else float(along),
             "time_in_box_fraction": None if tib is None or pd.isna(tib) else float(tib),
             "dv_orbit_change_mps": float(change.at[sid, "dv_orbit_change_mps"]),
             "dv_corrected_mps": float(fleet.dv_cum_mps[k] - change.at[sid, "dv_orbit_change_mps"]),
@@ -175,7 +175,7 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
             "drag_floor_nominal_mps": float(floor[k]),
         })
         for col in (stats.columns if hasattr(stats, "columns") else []):
-            if col.startswith("max_abs_") and col != "max_abs_along_track_dev_m":
+            if col.startswith("max_abs_") and col != "max_abs_dev_along_track_m":
                 v = st.get(col)
                 sats[-1][col] = None if v is None or pd.isna(v) else float(v)
     n = len(fleet.ids)

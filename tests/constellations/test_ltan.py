@@ -206,13 +206,13 @@ def test_policy_ltan_deviation_is_against_the_mean_sun():
     expected = (secular_rates(nominal[0], E)[4] - SUN_SYNCHRONOUS_RATE_RADPS) * t * S_PER_RAD
     assert expected < -20.0
     # (the Almanac's mean Sun moves at 0.9856474 deg/day, n_sun is 0.98564736: 1.2 ms in 120 days)
-    assert tracked["ltan_dev_s"][0] == pytest.approx(expected, abs=TEN_MS)
+    assert tracked["ltan_s"][0] == pytest.approx(expected, abs=TEN_MS)
     lt_now = local_time_of_ascending_node_s(on_j2_slot[0, 4], EPOCH, t)
     lt0 = local_time_of_ascending_node_s(nominal[0, 4], EPOCH, 0.0)
-    assert tracked["ltan_dev_s"][0] == pytest.approx(float(lt_now - lt0), abs=ONE_MS)
-    assert tracked["ltan_dev_s"][1] == pytest.approx(1e-4 * S_PER_RAD, abs=ONE_MS)
+    assert tracked["ltan_s"][0] == pytest.approx(float(lt_now - lt0), abs=ONE_MS)
+    assert tracked["ltan_s"][1] == pytest.approx(1e-4 * S_PER_RAD, abs=ONE_MS)
     along_w53 = nominal[1, 0] * np.cos(nominal[1, 3]) * 1e-4  # a cos i d raan
-    np.testing.assert_allclose(tracked["along_track_dev_m"], [0.0, along_w53], atol=1e-3)
+    np.testing.assert_allclose(tracked["along_track_m"], [0.0, along_w53], atol=1e-3)
 
 
 def test_planned_inclination_change_turns_the_node():
@@ -288,7 +288,7 @@ def test_sso_microsat_holds_its_mean_solar_ltan(tmp_path):
     """120 days of the bundled scenario (the old first-order inclination drifted -239 s a year, -79 s in
     120 days; the Sun's tilt of the orbit adds a drift growing as t^2): the slot is the secular-theory SSO
     with the Sun and the Moon, the recorded mean-solar LTAN stays in the 60 s window and the ``ltan_s``
-    column is the policy's ``ltan_dev_s`` plus the nominal LTAN."""
+    column is the policy's ``ltan_s`` plus the nominal LTAN."""
     from sim.jobs.assemble import build_setup
     from sim.jobs.run import load_run_scenario
 
@@ -301,7 +301,7 @@ def test_sso_microsat_holds_its_mean_solar_ltan(tmp_path):
     _, samples, _ = _run_scenario(tmp_path, "sso", 120.0)
     dev, _ = _nominal_ltan_dev_s(samples)
     assert np.max(np.abs(dev)) <= 60.0
-    np.testing.assert_allclose(dev, samples["dev_ltan_dev_s"].to_numpy(), atol=ONE_MS)
+    np.testing.assert_allclose(dev, samples["dev_ltan_s"].to_numpy(), atol=ONE_MS)
 
 
 @pytest.mark.slow
@@ -314,7 +314,7 @@ def test_ltan_window_held_by_inclination_trims(tmp_path):
     _, samples, man = _run_scenario(tmp_path, "biased", 80.0, "injection_bias_i_deg = -0.035", third_bodies=False)
     dev, _ = _nominal_ltan_dev_s(samples)
     assert np.max(np.abs(dev)) <= 60.0
-    np.testing.assert_allclose(dev, samples["dev_ltan_dev_s"].to_numpy(), atol=ONE_MS)
+    np.testing.assert_allclose(dev, samples["dev_ltan_s"].to_numpy(), atol=ONE_MS)
     first = samples.iloc[0]
     earth = E.with_zonals(4)
     i_sso = sun_synchronous_inclination_secular_rad(float(first["mean_a_m"]), None, earth)

@@ -299,7 +299,7 @@ def test_summary_has_the_documented_fields(tmp_path):
         assert key in doc
     sat = doc["satellites"][0]
     for key in ("id", "dv_total_mps", "n_manoeuvres", "drag_dv_mps", "propellant_used_kg", "reentered",
-                "max_abs_along_track_dev_m", "time_in_box_fraction"):
+                "max_abs_dev_along_track_m", "time_in_box_fraction"):
         assert key in sat
     for key in ("dv_total_mps", "dv_per_sat_per_year_mps", "n_manoeuvres"):
         assert key in doc["totals"]

@@ -107,7 +107,7 @@ def test_summary_lines_keep_a_tracked_column():
     summary = {"scenario": "s", "policy": "absolute", "seed": 1, "duration_days": 1.0, "wall_time_s": 0.5,
                "totals": {"dv_total_mps": 0.2, "dv_per_sat_per_year_mps": 36.5, "n_manoeuvres": 2},
                "satellites": [{"id": "A", "dv_total_mps": 0.1, "drag_dv_mps": 0.1, "n_manoeuvres": 1,
-                               "propellant_used_kg": 0.01, "max_abs_along_track_dev_m": 812.4,
+                               "propellant_used_kg": 0.01, "max_abs_dev_along_track_m": 812.4,
                                "time_in_box_fraction": None, "reentered": False}]}
     lines = summary_lines(summary)
     assert "max |along-track| (m)" in lines[1] and "time in box" not in lines[1]      # no satellite has one

@@ -36,7 +36,7 @@ def test_absolute_keeps_the_box_after_acquisition(single):
     summary, samples, _m, _e = single
     sat = summary["satellites"][0]
     assert sat["time_in_box_fraction"] == 1.0
-    assert np.abs(samples["dev_along_track_dev_m"]).max() <= BOX_M
+    assert np.abs(samples["dev_along_track_m"]).max() <= BOX_M
 
 
 def test_absolute_spends_close_to_the_drag_floor(single):
@@ -133,7 +133,7 @@ def test_e_window_is_a_tangential_pair_at_the_argument_of_the_error(tmp_path):
     assert np.all(np.abs(np.angle(np.exp(1j * (u[pro] + np.pi / 2)))) < off)
     assert abs(np.diff(man["t_ns"].to_numpy()[big])[0] / 1e9 * np.sqrt(MU / A0_M**3) - np.pi) < off
     after = samples["t_ns"] > man["t_ns"].to_numpy()[big][-1] + 2 * 5700e9
-    assert np.max(np.abs(samples.loc[after, ["dev_ex_dev", "dev_ey_dev"]].to_numpy())) <= 1.05 * w
+    assert np.max(np.abs(samples.loc[after, ["dev_ex", "dev_ey"]].to_numpy())) <= 1.05 * w
 
 
 def test_i_window_is_one_normal_burn_at_the_node(tmp_path):
@@ -148,7 +148,7 @@ def test_i_window_is_one_normal_burn_at_the_node(tmp_path):
     assert np.count_nonzero(big) <= 2  # one burn (split over the two nodes of the window at most)
     u = _burn_latitudes_rad(samples, man)
     assert np.all(np.abs(np.cos(u[big])) > np.cos(np.deg2rad(3.0)))
-    assert abs(samples["dev_i_dev_rad"].iloc[-1]) <= w
+    assert abs(samples["dev_i_rad"].iloc[-1]) <= w
 
 
 @pytest.mark.parametrize("with_i_window", [False, True])
@@ -169,7 +169,7 @@ def test_raan_window_is_held_by_removing_the_inclination_error(tmp_path, with_i_
     assert 0.8 * V0_MPS * removed <= normal <= 1.05 * V0_MPS * di
     assert sat["dv_total_mps"] <= 1.2 * (V0_MPS * di + sat["drag_dv_mps"])
     assert sat["time_in_box_fraction"] == 1.0
-    assert np.max(np.abs(samples["dev_raan_dev_rad"])) <= np.deg2rad(0.05)
+    assert np.max(np.abs(samples["dev_raan_rad"])) <= np.deg2rad(0.05)
     u = _burn_latitudes_rad(samples, man)
     big = np.abs(man["dv_n_mps"].to_numpy()) > 0.05 * np.max(np.abs(man["dv_n_mps"]))
     assert np.all(np.abs(np.cos(u[big])) > np.cos(np.deg2rad(3.0)))  # inclination burns, not node pushes
@@ -263,7 +263,7 @@ def test_ground_track_tube_holds_the_whole_orbit(tmp_path):
     a = 6883506.986154386
     v, di = np.sqrt(MU / a), np.deg2rad(0.003)
     first = samples.iloc[0]
-    assert first["dev_ground_track_dev_m"] > 250.0 and abs(first["dev_along_track_dev_m"]) < 1.0
+    assert first["dev_ground_track_m"] > 250.0 and abs(first["dev_along_track_m"]) < 1.0
     # the inclination removed at the nodes, at least down to the tube, at most all of it, and a node offset
     # of up to the tube's plane share (the planner uses the whole plane window over the plane horizon)
     normal = float(np.sum(np.abs(man["dv_n_mps"])))
@@ -273,8 +273,8 @@ def test_ground_track_tube_holds_the_whole_orbit(tmp_path):
     node_burns = np.abs(np.cos(u)) > np.cos(np.deg2rad(3.0))
     assert np.sum(np.abs(dvn[node_burns])) >= v * (di - 250.0 / E.re_m)
     after = samples["t_ns"] > man["t_ns"].to_numpy()[np.abs(dvn) > 0.05 * np.max(np.abs(dvn))][-1] + 2 * 5700e9
-    assert np.max(samples.loc[after, "dev_ground_track_dev_m"]) <= 250.0
-    assert np.all(samples["dev_ground_track_rms_m"] <= samples["dev_ground_track_dev_m"] + 1e-9)
+    assert np.max(samples.loc[after, "dev_ground_track_m"]) <= 250.0
+    assert np.all(samples["dev_ground_track_rms_m"] <= samples["dev_ground_track_m"] + 1e-9)
     # the recorded column against the kernel applied to the recorded mean elements, over a fine latitude grid
     path = tmp_path / "tsx.toml"
     nominal = build_setup(load_run_scenario(path)).fleet.nominal_mean
@@ -286,7 +286,7 @@ def test_ground_track_tube_holds_the_whole_orbit(tmp_path):
     n = np.sqrt(MU / ref[:, 0] ** 3)
     cross = ground_track_offset_m(along, mean[:, 3] - ref[:, 3], d[:, 4], ref[:, 0], ref[:, 3], n,
                                   np.linspace(0.0, np.pi, 360), E)
-    np.testing.assert_allclose(samples["dev_ground_track_dev_m"], np.max(np.abs(cross), axis=1), rtol=2e-3, atol=0.1)
+    np.testing.assert_allclose(samples["dev_ground_track_m"], np.max(np.abs(cross), axis=1), rtol=2e-3, atol=0.1)
 
 
 def test_node_calibration_finds_an_unmodelled_node_rate():

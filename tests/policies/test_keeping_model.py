@@ -264,5 +264,5 @@ def test_both_policies_share_the_planner_keys_and_differ_in_their_reference():
         policy = cls(cls.make_config({"raan_window_deg" if cls is AbsolutePolicy else "raan_box_deg": 0.01}), ctx)
         assert isinstance(policy.config, PlannerSettings) and isinstance(policy.reference, reference)
         assert policy.planner.reference is policy.reference
-        assert policy.boxes() == {"along_track_dev_m": 10e3, "raan_dev_rad": pytest.approx(np.deg2rad(0.01))}
+        assert policy.boxes() == {"along_track_m": 10e3, "raan_rad": pytest.approx(np.deg2rad(0.01))}
         assert policy.planner.components == ("t", "n")

@@ -176,7 +176,7 @@ def test_reference_carries_a_common_bias_so_it_drifts_with_the_shell():
     raan_dot = secular_rates(ref[:1], EARTH)[0, 4]
     np.testing.assert_allclose(d_raandot_old, -raan_dot * np.tan(I_RAD) * di, rtol=THREE_PERCENT)
     # and the configuration is untouched: the along-track deviations are the scatter's phase only (zero here)
-    np.testing.assert_allclose(pol.tracked(view)["along_track_dev_m"], 0.0, atol=ONE_MM)
+    np.testing.assert_allclose(pol.tracked(view)["along_track_m"], 0.0, atol=ONE_MM)
 
 
 def test_hohmann_pair_is_n_over_4_da_per_burn():
@@ -406,7 +406,7 @@ def test_relative_reference_is_the_common_mode():
     moved[:, 5] += 0.01           # common phase drift
     moved[2, 5] += 1e-4           # one satellite ahead by 1e-4 rad
     view = make_view(fleet, int(t_s * 1e9), ctx.epoch, earth, fleet.state_eci, moved, moved)
-    dev = pol.tracked(view)["along_track_dev_m"]
+    dev = pol.tracked(view)["along_track_m"]
     a_common = moved[0, 0]
     expected = np.full(n, -a_common * 1e-4 / n)  # everybody is behind the new mean phase by 1e-4/n
     expected[2] += a_common * 1e-4

@@ -77,7 +77,7 @@ def make_tables(n_sats=5, n_times=50, n_planes=2, seed=1):
         "x_m": r[..., 0].ravel(), "y_m": r[..., 1].ravel(), "z_m": r[..., 2].ravel(),
         "vx_mps": v[..., 0].ravel(), "vy_mps": v[..., 1].ravel(), "vz_mps": v[..., 2].ravel(),
         "altitude_m": (np.linalg.norm(r, axis=-1) - EARTH_RE_M).ravel(), "mass_kg": 100.0,
-        "dv_cum_mps": dv_cum.ravel(), "along_track_dev_m": along.ravel(), "status": status.ravel(),
+        "dv_cum_mps": dv_cum.ravel(), "along_track_m": along.ravel(), "status": status.ravel(),
     })
     samples = samples.sample(frac=1.0, random_state=seed).reset_index(drop=True)   # rows in any order
     manoeuvres = pd.DataFrame({
@@ -105,7 +105,7 @@ def make_formation(n_times=50):
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     samples, manoeuvres, events, plane, ids = make_tables()
-    samples["dev_radial_m"] = 0.5 * samples["along_track_dev_m"].fillna(0.0)
+    samples["dev_radial_m"] = 0.5 * samples["along_track_m"].fillna(0.0)
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
     meta = {"epoch_utc": EPOCH, "run_name": "synthetic", "re_m": EARTH_RE_M, "flattening": EARTH_FLATTENING}
     write_rrd(path, samples, manoeuvres, events, meta, formation=make_formation())
@@ -248,10 +248,10 @@ def test_scalars_match_the_table(recorded):
     np.testing.assert_array_equal(alt["t_ns"], want["t_ns"])
     np.testing.assert_allclose(alt["altitude_km"], want["altitude_m"] / 1000.0, rtol=FLOAT64_RTOL)
     np.testing.assert_array_equal(dv["dv_cum_mps"], want["dv_cum_mps"])
-    finite = want[np.isfinite(want["along_track_dev_m"])]
-    dev = _sorted(out["along_track_dev"], "sat_id", "t_ns")
+    finite = want[np.isfinite(want["along_track_m"])]
+    dev = _sorted(out["along_track"], "sat_id", "t_ns")
     np.testing.assert_array_equal(dev[["sat_id", "t_ns"]].to_numpy(), finite[["sat_id", "t_ns"]].to_numpy())
-    np.testing.assert_array_equal(dev["along_track_dev_m"], finite["along_track_dev_m"])
+    np.testing.assert_array_equal(dev["along_track_m"], finite["along_track_m"])
     assert "S003" not in set(dev["sat_id"])                    # all-NaN series: no entity at all
     radial = _sorted(out["dev/radial_m"], "sat_id", "t_ns")
     np.testing.assert_array_equal(radial["dev_radial_m"], want["dev_radial_m"])
@@ -284,8 +284,8 @@ def test_meta_earth_and_blueprint(recorded):
     assert views["store"].nunique() == 1                        # everything known up front: one blueprint
     kinds = dict(zip(views["space_origin"], views["class_identifier"], strict=True))
     assert kinds["/"] == "3D" and kinds["/map"] == "2D"
-    for fam in ("plots/altitude", "plots/along_track_dev", "plots/dv_cum", "plots/dev/radial_m",
-                "plots/formation", "plots/focus/along_track_dev_m", "plots/focus/radial_m", "plots/burn_dv"):
+    for fam in ("plots/altitude", "plots/along_track", "plots/dv_cum", "plots/dev/radial_m",
+                "plots/formation", "plots/focus/along_track_m", "plots/focus/radial_m", "plots/burn_dv"):
         assert kinds[fam] == "TimeSeries", fam
     assert kinds["log"] == "TextLog" and kinds["formation/rtn"] == "3D" and kinds["formation/roe"] == "2D"
     plots = views[views["class_identifier"] == "TimeSeries"]["display_name"]
@@ -295,13 +295,13 @@ def test_meta_earth_and_blueprint(recorded):
 
 def test_focus_deviation_has_its_box_limits(tmp_path):
     samples, manoeuvres, events, *_ = make_tables()
-    meta = RecordingMeta(epoch_utc=EPOCH, boxes={"along_track_dev_m": 8.0}, focus_sat="S002")
+    meta = RecordingMeta(epoch_utc=EPOCH, boxes={"along_track_m": 8.0}, focus_sat="S002")
     write_rrd(tmp_path / "f.rrd", samples, manoeuvres, events, meta)
     out = read_rrd(tmp_path / "f.rrd")
-    focus = out["focus/along_track_dev_m"]
+    focus = out["focus/along_track_m"]
     want = _sorted(samples[samples["sat_id"] == "S002"], "t_ns")
-    want = want[np.isfinite(want["along_track_dev_m"])]
-    np.testing.assert_array_equal(focus.loc[focus["line"] == "value", "value"], want["along_track_dev_m"])
+    want = want[np.isfinite(want["along_track_m"])]
+    np.testing.assert_array_equal(focus.loc[focus["line"] == "value", "value"], want["along_track_m"])
     assert set(focus.loc[focus["line"] == "upper", "value"]) == {8.0}
     assert set(focus.loc[focus["line"] == "lower", "value"]) == {-8.0}
     names = set(out["blueprint"]["display_name"])
@@ -311,12 +311,12 @@ def test_focus_deviation_has_its_box_limits(tmp_path):
 def test_nothing_empty_without_along_track(tmp_path):
     """A deadband-like run tracks no along-track deviation: no such view, and no tab without data."""
     samples, manoeuvres, events, *_ = make_tables()
-    samples = samples.drop(columns="along_track_dev_m").assign(dev_a_decay_m=5.0)
+    samples = samples.drop(columns="along_track_m").assign(dev_a_decay_m=5.0)
     write_rrd(tmp_path / "d.rrd", samples, manoeuvres.iloc[:0], events, {"epoch_utc": EPOCH,
                                                                          "boxes": {"a_decay_m": 1000.0}})
     out = read_rrd(tmp_path / "d.rrd")
     origins = set(out["blueprint"]["space_origin"])
-    assert "plots/along_track_dev" not in origins and "plots/burn_dv" not in origins
+    assert "plots/along_track" not in origins and "plots/burn_dv" not in origins
     assert "formation/rtn" not in origins
     assert {"plots/focus/a_decay_m", "plots/dev/a_decay_m", "plots/altitude"} <= origins
     for origin in origins:
@@ -381,7 +381,7 @@ def test_streaming_in_chunks_equals_one_shot(tmp_path, recorded):
     rec.on_events(events)
     rec.close()
     streamed = read_rrd(tmp_path / "s.rrd")
-    for family in ("positions", "paths", "map", "altitude", "dv_cum", "along_track_dev", "dev/radial_m", "burns"):
+    for family in ("positions", "paths", "map", "altitude", "dv_cum", "along_track", "dev/radial_m", "burns"):
         a, b = _sorted(streamed[family], "sat_id", "t_ns"), _sorted(out[family], "sat_id", "t_ns")
         pd.testing.assert_frame_equal(a, b, check_dtype=False)
     assert len(streamed["text_log"]) == len(out["text_log"])
@@ -418,7 +418,7 @@ def test_misuse_raises_with_the_field(tmp_path):
     with pytest.raises(ValueError, match="dense_step_s"):
         RecordingMeta(epoch_utc=EPOCH, dense_step_s=0.0)
     with pytest.raises(ValueError, match="boxes"):
-        RecordingMeta(epoch_utc=EPOCH, boxes={"along_track_dev_m": -1.0})
+        RecordingMeta(epoch_utc=EPOCH, boxes={"along_track_m": -1.0})
     rec = RerunRecorder()
     with pytest.raises(ValueError, match="not started"):
         rec.on_samples(samples)
@@ -486,7 +486,7 @@ def test_flush_from_parquet_parts_as_the_run_does(tmp_path):
     from sim.record.parquet import ParquetRecorder, read_table
 
     samples, manoeuvres, events, *_ = make_tables()
-    samples = samples.rename(columns={"along_track_dev_m": "dev_along_track_dev_m"})   # the engine's name
+    samples = samples.rename(columns={"along_track_m": "dev_along_track_m"})   # the engine's name
     tables = ParquetRecorder(tmp_path / "run")
     live = RerunRecorder()
     live.start({"epoch_utc": EPOCH, "name": "parts"}, rrd_path=tmp_path / "live.rrd")
@@ -511,8 +511,8 @@ def test_flush_from_parquet_parts_as_the_run_does(tmp_path):
     got = want[["sat_id", "t_ns", "x_m"]].merge(out["positions"], on=["sat_id", "t_ns"], how="left")
     np.testing.assert_allclose(got["x_km"], got["x_m"] / 1000.0, rtol=FLOAT32_RTOL)    # every sample, dense between
     assert len(out["positions"]) == len(pd.concat([out["positions"]]).drop_duplicates(["sat_id", "t_ns"]))
-    dev = out["along_track_dev"]
-    assert len(dev) == int(np.isfinite(want["dev_along_track_dev_m"]).sum())
+    dev = out["along_track"]
+    assert len(dev) == int(np.isfinite(want["dev_along_track_m"]).sum())
     assert not any(k.startswith("dev/") for k in out)              # not plotted a second time under dev/
     assert (out["text_log"]["entity"] == "log/manoeuvres").sum() == len(manoeuvres)
     assert (out["text_log"]["entity"] == "log/events").sum() == len(events)

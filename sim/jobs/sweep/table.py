@@ -20,7 +20,7 @@ in the key's unit):
 ``n_sats_out_of_box``          satellites that left a box of the policy after acquiring it (or never
                                acquired it)
 ``min_time_in_box_fraction``   smallest fraction of samples in the box after acquisition (NaN: no boxes)
-``max_abs_along_track_dev_m``  largest along-track deviation after acquisition over satellites
+``max_abs_dev_along_track_m``  largest along-track deviation after acquisition over satellites
 ``n_conjunctions``             rows of the run's conjunctions table (0 without screening)
 ``wall_time_s``                wall time of the run (the one column that differs between identical runs)
 =============================  ==============================================================================
@@ -52,7 +52,7 @@ def row_schema(param_types: dict[str, str]):
     cols += [(f"dv_sat_p{p}_mps", f64) for p in PERCENTILES] + [("dv_sat_max_mps", f64)]
     cols += [("sat_dv_mps", pa.list_(f64)), ("drag_dv_mps", f64), ("propellant_used_kg", f64),
              ("n_manoeuvres", i64), ("n_executed", i64), ("n_refused", i64), ("n_reentered", i64),
-             ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64), ("max_abs_along_track_dev_m", f64),
+             ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64), ("max_abs_dev_along_track_m", f64),
              ("n_conjunctions", i64), ("wall_time_s", f64)]
     types = {"float": f64, "int": i64, "bool": pa.bool_(), "str": pa.string()}
     cols += [(name, types[t]) for name, t in param_types.items()]
@@ -74,7 +74,7 @@ def run_row(summary: dict, run_dir: str | Path, *, key: str, sample: int, policy
     dv = np.array([s["dv_total_mps"] for s in sats], dtype=float)
     years = summary["duration_days"] * 86400.0 / JULIAN_YEAR_S
     tib = [s["time_in_box_fraction"] for s in sats if s.get("time_in_box_fraction") is not None]
-    along = [s["max_abs_along_track_dev_m"] for s in sats if s.get("max_abs_along_track_dev_m") is not None]
+    along = [s["max_abs_dev_along_track_m"] for s in sats if s.get("max_abs_dev_along_track_m") is not None]
     t = summary["totals"]
     row = {"key": key, "sample": int(sample), "policy": policy, "seed": int(seed), "fidelity": fidelity,
            "duration_days": float(summary["duration_days"]), "n_sats": len(sats),
@@ -92,7 +92,7 @@ def run_row(summary: dict, run_dir: str | Path, *, key: str, sample: int, policy
         "n_sats_out_of_box": int(sum(1 for s in sats if s.get("time_in_box_fraction") is not None
                                      and s["time_in_box_fraction"] < 1.0)),
         "min_time_in_box_fraction": float(min(tib)) if tib else float("nan"),
-        "max_abs_along_track_dev_m": float(max(along)) if along else float("nan"),
+        "max_abs_dev_along_track_m": float(max(along)) if along else float("nan"),
         "n_conjunctions": _count_rows(Path(run_dir) / "conjunctions.parquet"),
         "wall_time_s": float(summary["wall_time_s"]),
     })

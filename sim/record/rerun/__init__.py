@@ -28,7 +28,7 @@ entity                                archetype     values and unit
 lower``                                             its box limits (``RecordingMeta.boxes``)
 ``plots/burn_dv/<sat>``               Scalars       delta-v of each executed burn, m/s (points)
 ``plots/altitude/<sat>``              Scalars       altitude, km
-``plots/along_track_dev/<sat>``       Scalars       along-track deviation, m (NaN rows skipped)
+``plots/along_track/<sat>``           Scalars       along-track deviation, m (NaN rows skipped)
 ``plots/dv_cum/<sat>``                Scalars       cumulative delta-v, m/s
 ``plots/dev/<name>/<sat>``            Scalars       any other ``dev_<name>`` column, its unit
 ``log/manoeuvres``, ``log/events``    TextLog       one entry per burn / event; WARN for refused

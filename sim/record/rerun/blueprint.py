@@ -27,7 +27,7 @@ from sim.record.rerun.schema import TIMELINE, dev_title, entity_part
 __all__ = ["LAYOUTS", "build_blueprint"]
 
 LAYOUTS = ("auto", "fleet", "formation", "ground_track")
-_FAMILY_TITLES = {"altitude": "Altitude (km)", "along_track_dev": "Along-track deviation (m)",
+_FAMILY_TITLES = {"altitude": "Altitude (km)", "along_track": "Along-track deviation (m)",
                   "dv_cum": "Cumulative delta-v (m/s)", "burn_dv": "Burns: delta-v of each (m/s)"}
 
 
@@ -48,7 +48,7 @@ def _trail(seconds: float) -> rrb.VisibleTimeRange:
 
 
 def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = False, *,
-                    families: Sequence[str] = ("altitude", "along_track_dev", "dv_cum"),
+                    families: Sequence[str] = ("altitude", "along_track", "dv_cum"),
                     focus: str | None = None, focus_devs: Sequence[str] = (), with_burns: bool = False,
                     trail_s: float = 5700.0, layout: str = "auto", earth_fixed: bool = False,
                     pairs: Sequence[tuple[str, str]] = (), roe_extent_m: float | None = None,
@@ -59,7 +59,7 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
     ----------
     dev_columns : the ``dev_*`` sample columns plotted under ``plots/dev`` (one tab each).
     with_formation : there is formation data: ``layout="auto"`` picks ``formation``.
-    families : the plotted families present (``altitude``, ``along_track_dev``, ``dv_cum``).
+    families : the plotted families present (``altitude``, ``along_track``, ``dv_cum``).
     focus, focus_devs : the chosen satellite and its deviation columns plotted with limits.
     with_burns : there are burns (the burn tab).
     trail_s : how much of the past the 3-D and map views draw (an orbit period), s.

@@ -134,11 +134,11 @@ def read_rrd(path: str | Path) -> dict[str, pd.DataFrame]:
     ``x_km, y_km, z_km``); ``positions`` (``t_ns, sat_id, x_km, y_km, z_km, rgba``: the dense track);
     ``paths`` (the 3-D path segments: each one's newest point ``x_km, ...`` and oldest ``first_x_km, ...``);
     ``map`` (``t_ns, sat_id, lon_deg, lat_deg``); ``burns`` (``t_ns, sat_id, x_km, y_km, z_km``); one
-    table per scalar family (``altitude``, ``along_track_dev``, ``dv_cum``, ``dev/<name>``,
+    table per scalar family (``altitude``, ``along_track``, ``dv_cum``, ``dev/<name>``,
     ``formation/rn_sep``, ``formation/rn_limit``) with
     ``t_ns``, ``sat_id`` (or ``chief, deputy``; ``focus/<name>``: ``line``, one of ``value``, ``upper``,
     ``lower``: the chosen satellite's deviation and its box limits) and the value column in its unit (``altitude_km``,
-    ``along_track_dev_m``, ``dv_cum_mps``, ``dev_<name>``, ``rn_sep_m``, ``rn_limit_m``); ``text_log``
+    ``along_track_m``, ``dv_cum_mps``, ``dev_<name>``, ``rn_sep_m``, ``rn_limit_m``); ``text_log``
     (``t_ns, entity, level, text``); ``formation_rtn`` (``t_ns, chief, deputy, r_m, t_m, n_m``),
     ``formation_de`` and ``formation_di`` (``x_m, y_m``); ``blueprint`` (``store, entity_path,
     class_identifier, display_name, space_origin``). Tables are sorted by id, then time.

@@ -389,7 +389,7 @@ class RerunRecorder:
 
     # -- samples -----------------------------------------------------------------------------------------
     def on_samples(self, df: pd.DataFrame) -> None:
-        """Buffer a chunk of the samples table: ``SAMPLE_COLUMNS`` and optionally ``along_track_dev_m``,
+        """Buffer a chunk of the samples table: ``SAMPLE_COLUMNS`` and optionally ``along_track_m``,
         ``dev_*`` and ``plane`` (int); positions in m (sent in km)."""
         self._live()
         require(df, SAMPLE_COLUMNS, "samples")
@@ -430,7 +430,7 @@ class RerunRecorder:
         new_devs = [c for c in devs if c not in self._dev_columns]
         if self._focus is None and len(sats):
             self._focus = str(sats[0])
-        focus_devs = [c for c in devs + [c for c, _, _ in families if c.endswith("along_track_dev_m")]
+        focus_devs = [c for c in devs + [c for c, _, _ in families if c.endswith("along_track_m")]
                       if c not in self._focus_devs]
         if self._focus in set(sats):
             k = int(np.flatnonzero(sats == self._focus)[0])

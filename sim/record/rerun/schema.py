@@ -43,16 +43,16 @@ OK_BURN_STATUSES = frozenset({"executed", "planned", "scheduled", "applied", "ok
 #: An event whose kind contains one of these is logged at WARN (unless the table has a ``level`` column).
 FAULT_WORDS = ("fault", "fail", "error", "refus", "reject", "abort", "reentr", "empty", "collision", "lost")
 #: (sample columns, the first present is used; plot family; scale to the plotted unit). The engine writes
-#: a policy's tracked ``along_track_dev_m`` as ``dev_along_track_dev_m``.
+#: a policy's tracked ``along_track_m`` as ``dev_along_track_m``.
 _FAMILIES = ((("altitude_m",), "altitude", 1.0 / M_PER_KM),
-             (("along_track_dev_m", "dev_along_track_dev_m"), "along_track_dev", 1.0),
+             (("along_track_m", "dev_along_track_m"), "along_track", 1.0),
              (("dv_cum_mps",), "dv_cum", 1.0))
 #: Titles in words of the deviations a policy tracks (``dev_<name>`` columns, ``<name>`` without unit).
-DEV_TITLES = {"along_track_dev": "Along-track deviation", "a_decay": "Semi-major axis decay",
-              "a_dev": "Semi-major axis deviation", "ex_dev": "Eccentricity x deviation",
-              "ey_dev": "Eccentricity y deviation", "i_dev": "Inclination deviation",
-              "raan_dev": "RAAN deviation", "ltan_dev": "Local time of the node deviation",
-              "ground_track_dev": "Ground-track deviation", "ground_track_rms": "Ground-track RMS deviation",
+DEV_TITLES = {"along_track": "Along-track deviation", "a_decay": "Semi-major axis decay",
+              "a": "Semi-major axis deviation", "ex": "Eccentricity x deviation",
+              "ey": "Eccentricity y deviation", "i": "Inclination deviation",
+              "raan": "RAAN deviation", "ltan": "Local time of the node deviation",
+              "ground_track": "Ground-track deviation", "ground_track_rms": "Ground-track RMS deviation",
               "formation_de_err": "Relative e-vector error (a de)",
               "formation_di_err": "Relative i-vector error (a di)",
               "formation_along_err": "Formation along-track error", "formation_rn_sep": "Radial-normal separation"}
@@ -60,7 +60,7 @@ _UNITS = (("_mps", "m/s"), ("_rad", "rad"), ("_deg", "deg"), ("_km", "km"), ("_m
 
 
 def dev_title(column: str) -> str:
-    """``dev_along_track_dev_m`` -> ``Along-track deviation (m)``: a deviation column's title in words."""
+    """``dev_along_track_m`` -> ``Along-track deviation (m)``: a deviation column's title in words."""
     name = column[4:] if column.startswith("dev_") else column
     unit = next((u for suffix, u in _UNITS if name.endswith(suffix)), "")
     stem = name[: -len(next(s for s, u in _UNITS if u == unit))] if unit else name
@@ -68,7 +68,7 @@ def dev_title(column: str) -> str:
     return f"{words} ({unit})" if unit else words
 
 
-VALUE_NAMES = {"altitude": "altitude_km", "along_track_dev": "along_track_dev_m", "dv_cum": "dv_cum_mps",
+VALUE_NAMES = {"altitude": "altitude_km", "along_track": "along_track_m", "dv_cum": "dv_cum_mps",
                 "formation/rn_sep": "rn_sep_m", "formation/rn_limit": "rn_limit_m"}
 
 
@@ -84,7 +84,7 @@ class RecordingMeta:
     flattening : its flattening (polar radius ``re_m (1 - flattening)``).
     rn_limit_m : radial-normal separation limit drawn with the formation plots, m (None: not drawn,
         unless the formation table has an ``rn_limit_m`` column).
-    boxes : the policy's box half-widths by tracked deviation (``{"along_track_dev_m": 5000.0}``, the
+    boxes : the policy's box half-widths by tracked deviation (``{"along_track_m": 5000.0}``, the
         keys of ``summary.json``'s ``boxes``): drawn as limit lines on the chosen satellite's deviation.
     focus_sat : the satellite whose deviations are plotted with their limits (None: the first one seen).
     earth_fixed : draw the 3-D view in the Earth-fixed frame (the Earth still, the orbits turning) instead
