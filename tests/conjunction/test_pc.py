@@ -433,3 +433,57 @@ def test_case_file_structural_errors(tmp_path):
         pc_from_case_file(_write(tmp_path, "[1, 2]", "list.json"))
     with pytest.raises(ValueError, match=r"nope.json: cannot read"):
         pc_from_case_file(tmp_path / "nope.json")
+
+
+# -- decided cases and non-PSD inputs (the exact answers every method must give) -----------------------------
+R_HIT = np.array([7000e3 + 50.0, 0.0, 0.0])  # 50 m radial miss of the primary at 7000 km
+R1, V1, V2 = np.array([7000e3, 0.0, 0.0]), np.array([0.0, 7500.0, 0.0]), np.array([0.0, 0.0, 7500.0])
+ISO_100 = np.eye(3) * 100.0  # 10 m per axis
+
+
+@pytest.mark.parametrize("method", ["foster", "chan", "montecarlo"])
+def test_a_zero_covariance_is_a_certain_hit_or_miss(method):
+    import warnings
+
+    zero = np.zeros((3, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hit = probability_of_collision(R1, V1, zero, R_HIT, V2, zero, 100.0, method=method)
+        miss = probability_of_collision(R1, V1, zero, R_HIT, V2, zero, 20.0, method=method)
+    assert (hit.pc, miss.pc) == (1.0, 0.0)
+    for res in (hit, miss):
+        assert int(np.asarray(res.estimate.status)) & PcStatus.DETERMINED
+
+
+@pytest.mark.parametrize("method", ["foster", "chan", "montecarlo"])
+def test_a_huge_hard_body_radius_gives_one_without_overflow(method):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = probability_of_collision(R1, V1, ISO_100, R_HIT, V2, ISO_100, 1e308, method=method)
+    assert res.pc == 1.0 and int(np.asarray(res.estimate.status)) & PcStatus.DETERMINED
+
+
+def test_saturation_threshold_respects_the_rayleigh_tail_bound():
+    """Below the saturation radius Foster integrates, and ``1 - Pc`` stays under the bound
+    ``exp(-rho^2 / (2 sigma_major^2))`` (rho: how far the circle reaches beyond the miss) that makes
+    ``SATURATION_SIGMAS`` = 9 safe; at 9 sigma the value is exactly 1."""
+    from sim.conjunction.pc.plane import SATURATION_SIGMAS
+
+    miss, cov = np.array([30.0, 0.0]), np.diag([400.0, 100.0])  # sigma_major 20 m
+    for k in (3.0, 5.0, 7.0):
+        res = pc_foster_2d(miss, cov, 30.0 + k * 20.0)
+        assert 0.0 < 1.0 - float(res.pc) <= math.exp(-k * k / 2.0)
+        assert not int(res.status) & PcStatus.DETERMINED
+    at = pc_foster_2d(miss, cov, 30.0 + SATURATION_SIGMAS * 20.0)
+    assert float(at.pc) == 1.0 and int(at.status) & PcStatus.DETERMINED
+
+
+@pytest.mark.parametrize("method", ["foster", "chan", "montecarlo"])
+def test_a_non_psd_input_covariance_is_flagged(method):
+    npd = np.array([[100.0, 200.0, 0.0], [200.0, 100.0, 0.0], [0.0, 0.0, 100.0]])  # eigenvalues 300, 100, -100
+    flagged = probability_of_collision(R1, V1, npd, R_HIT, V2, ISO_100, 20.0, method=method)
+    clean = probability_of_collision(R1, V1, ISO_100, R_HIT, V2, ISO_100, 20.0, method=method)
+    assert int(np.asarray(flagged.estimate.status)) & PcStatus.NPD_INPUT
+    assert not int(np.asarray(clean.estimate.status)) & PcStatus.NPD_INPUT

@@ -89,8 +89,7 @@ def pc_chan_2d(miss_xz_m, cov_xz_m2, hbr_m, *, relative_speed_mps=None) -> Pc2D:
     and ``v = (p1/s1)^2 + (p2/s2)^2`` (Chan 2008, ch. 5; the bracket is ``P(m+1, u/2)``). Exact for an
     isotropic covariance; otherwise the error grows with ``s1/s2`` and ``R/s2`` (the equal-area disk).
     """
-    shape, p1, p2, s1, s2, r, status, skip = plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps)
-    p_log = np.full(r.shape, np.nan)
+    shape, p1, p2, s1, s2, r, status, skip, p_log = plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps)
     for i in np.flatnonzero(~skip):
         p_log[i] = _chan_log_one(r[i] ** 2 / (s1[i] * s2[i]), (p1[i] / s1[i]) ** 2 + (p2[i] / s2[i]) ** 2)
     return finish(p_log, status, s1, s2, r, shape)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+
+import numpy as np
 
 from sim.conjunction.pc.chan import pc_chan_2d
 from sim.conjunction.pc.encounter import EncounterPlane, encounter_plane
@@ -27,6 +30,21 @@ class PcResult:
 
 
 METHODS = ("foster", "chan", "montecarlo")
+#: An eigenvalue below ``-NPD_INPUT_RTOL`` times the largest of its position covariance flags ``NPD_INPUT``
+#: (rounding in a published covariance stays below it).
+NPD_INPUT_RTOL = 1e-9
+
+
+def npd_input(cov_m2) -> np.ndarray:
+    """Whether each position covariance (the 3x3 block of a 3x3 or 6x6; batch ``(n, ...)``) has an eigenvalue
+    below ``-NPD_INPUT_RTOL`` of its largest: not positive semi-definite, so the plane covariance it gives
+    may be remediated (CARA's clipping) and the three estimators need not agree."""
+    c = np.asarray(cov_m2, dtype=float)[..., :3, :3]
+    with np.errstate(invalid="ignore"):
+        w = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2))) if np.isfinite(c).all() else None
+    if w is None:
+        return np.zeros(c.shape[:-2], dtype=bool)
+    return w[..., 0] < -NPD_INPUT_RTOL * np.abs(w[..., -1])
 
 
 def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m, *, method: str = "foster",
@@ -52,4 +70,10 @@ def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m
     else:
         est = pc_foster_2d(plane.miss_xz_m, plane.cov_xz_m2, hbr_m,
                            relative_speed_mps=plane.relative_speed_mps, rtol=rtol)
+    npd = npd_input(cov1_m2) | npd_input(cov2_m2)
+    if np.any(npd):  # flag it: the caller should know the inputs were not a covariance
+        if isinstance(est, McResult):
+            est = dataclasses.replace(est, status=int(est.status) | int(PcStatus.NPD_INPUT))
+        else:
+            est = dataclasses.replace(est, status=np.where(npd, est.status | int(PcStatus.NPD_INPUT), est.status))
     return PcResult(method, plane, est)

@@ -175,8 +175,7 @@ def pc_foster_2d(miss_xz_m, cov_xz_m2, hbr_m, *, relative_speed_mps=None, rtol: 
     >>> round(float(pc_foster_2d([0.0, 10.0], [[625.0, 0.0], [0.0, 2500.0]], 5.0).pc), 6)  # Chan case 1
     0.009742
     """
-    shape, p1, p2, s1, s2, r, status, skip = plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps)
-    p_log = np.full(r.shape, np.nan)
+    shape, p1, p2, s1, s2, r, status, skip, p_log = plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps)
     todo = ~skip
     if todo.any():
         lp, conv = _adaptive_log_pc(p1[todo], p2[todo], s1[todo], s2[todo], r[todo], rtol)

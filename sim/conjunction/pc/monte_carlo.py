@@ -41,11 +41,14 @@ def pc_monte_carlo_2d(miss_xz_m, cov_xz_m2, hbr_m, *, n_samples: int = 1_000_000
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(0 if rng is None else rng)
     m = np.asarray(miss_xz_m, dtype=float).reshape(2)
-    _, p1, p2, s1, s2, r, status, bad = plane_inputs(m, np.asarray(cov_xz_m2, dtype=float).reshape(2, 2),
-                                                      float(hbr_m), None)
+    _, p1, p2, s1, s2, r, status, bad, p_log = plane_inputs(m, np.asarray(cov_xz_m2, dtype=float).reshape(2, 2),
+                                                             float(hbr_m), None)
     n = int(n_samples)
     if status[0] & PcStatus.INVALID_COVARIANCE:
         return McResult(float("nan"), float("nan"), float("nan"), 0, 0, confidence, int(status[0]))
+    if status[0] & PcStatus.DETERMINED:  # certain hit or miss: no sampling (0 trials), the exact value
+        pc = float(np.exp(p_log[0]))
+        return McResult(pc, pc, pc, 0, 0, confidence, int(status[0]))
     if r[0] == 0:
         return McResult(0.0, 0.0, 0.0, 0, n, confidence, int(status[0]))
     hits, done = 0, 0

@@ -5,6 +5,13 @@ Non-positive-definite covariances follow CARA's eigenvalue clipping (Hall, Hejdu
 the 2x2 plane covariance below ``(1e-4 HBR)^2`` are raised to that level and ``PcStatus.REMEDIATED`` is
 set; if the larger eigenvalue is not positive the case is ``INVALID_COVARIANCE`` (Pc NaN). Zero relative
 velocity gives NaN with ``ZERO_RELATIVE_VELOCITY``. Batch kernels never raise for such per-pair trouble.
+
+Two cases are decided without an estimator (``DETERMINED``), so that every method gives the same, exact answer:
+a zero plane covariance (the miss is known exactly: Pc = 1 inside the hard-body circle, 0 outside), and a
+hard-body circle that covers the miss by ``SATURATION_SIGMAS`` major standard deviations or more (the mass
+outside a circle of radius ``rho`` about the mean is at most ``exp(-rho^2 / (2 sigma_major^2))``, Rayleigh's
+tail of the isotropic bound; at 9 sigma that is 2.6e-18, below half an ulp of 1, so Pc = 1 to double
+precision, where an estimator overflows or underflows for a huge radius).
 """
 
 from __future__ import annotations
@@ -14,10 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PcStatus", "Pc2D", "NPD_CLIP_FRACTION"]
+__all__ = ["PcStatus", "Pc2D", "NPD_CLIP_FRACTION", "SATURATION_SIGMAS"]
 
 #: Eigenvalue clipping level as a fraction of HBR (CARA ``PcCircle``: ``Fclip = 1e-4``).
 NPD_CLIP_FRACTION = 1e-4
+#: A hard-body circle reaching this many major standard deviations beyond the miss gives Pc = 1 (module docstring).
+SATURATION_SIGMAS = 9.0
 
 
 class PcStatus(enum.IntFlag):
@@ -28,6 +37,8 @@ class PcStatus(enum.IntFlag):
     ZERO_RELATIVE_VELOCITY = 2  #: |v1 - v2| = 0: 2-D Pc undefined, NaN
     INVALID_COVARIANCE = 4      #: non-finite or larger eigenvalue <= 0: NaN
     NOT_CONVERGED = 8           #: quadrature stopped before reaching rtol (value still returned)
+    DETERMINED = 16             #: Pc is 0 or 1 exactly (zero covariance, or a saturating hard-body circle)
+    NPD_INPUT = 32              #: an input position covariance is not positive semi-definite
 
     def names(self) -> list[str]:
         return [f.name.lower() for f in PcStatus if f and f in self]
@@ -71,15 +82,25 @@ def _principal(miss_xz_m, cov_xz_m2, hbr_m):
     p2 = np.abs(-m[:, 0] * sphi + m[:, 1] * cphi)
     status = np.zeros(n, dtype=np.int64)
     finite = np.isfinite(a) & np.isfinite(b) & np.isfinite(d) & np.isfinite(m).all(axis=1)
-    bad = ~finite | ~(l1 > 0)
+    zero = finite & (a == 0) & (b == 0) & (d == 0)
+    bad = (~finite | ~(l1 > 0)) & ~zero
     status[bad] |= PcStatus.INVALID_COVARIANCE
-    clip = (NPD_CLIP_FRACTION * r) ** 2
-    low = ~bad & (r > 0) & (l2 < clip)
+    miss = np.hypot(p1, p2)
+    with np.errstate(invalid="ignore", over="ignore"):
+        reach = r - miss
+        saturated = ~bad & ~zero & (reach >= SATURATION_SIGMAS * np.sqrt(l1)) \
+            & (reach >= SATURATION_SIGMAS * NPD_CLIP_FRACTION * r)
+        clip = (NPD_CLIP_FRACTION * r) ** 2
+    decided = zero | saturated
+    status[decided] |= PcStatus.DETERMINED
+    low = ~bad & ~decided & (r > 0) & (l2 < clip)
     status[low] |= PcStatus.REMEDIATED
     l2 = np.where(low, clip, l2)
     with np.errstate(invalid="ignore"):
-        s1, s2 = np.sqrt(np.maximum(l1, clip)), np.sqrt(l2)
-    return p1, p2, s1, s2, r, status, bad
+        s1 = np.where(decided, np.sqrt(np.maximum(l1, 0.0)), np.sqrt(np.maximum(l1, clip)))
+        s2 = np.where(decided, np.sqrt(np.maximum(l2, 0.0)), np.sqrt(l2))
+    log_decided = np.where(decided, np.where(miss <= r, 0.0, -np.inf), np.nan)
+    return p1, p2, s1, s2, r, status, bad, log_decided
 
 
 def finish(p_log, status, s1, s2, r, shape):
@@ -91,6 +112,10 @@ def finish(p_log, status, s1, s2, r, shape):
 
 
 def plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps):
+    """Validate and prepare the plane inputs of a batch: ``(shape, p1, p2, s1, s2, r, status, skip, p_log)``.
+
+    ``p_log`` holds the decided rows' log Pc (0 or -inf, see the module docstring) and NaN elsewhere; the
+    estimators fill the rows not in ``skip`` (skipped: invalid, zero relative speed, zero radius, decided)."""
     m = np.asarray(miss_xz_m, dtype=float)
     if m.shape[-1:] != (2,) or np.asarray(cov_xz_m2).shape[-2:] != (2, 2):
         raise ValueError(f"miss_xz_m/cov_xz_m2: expected (..., 2) and (..., 2, 2), got {m.shape} "
@@ -98,9 +123,9 @@ def plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps):
     if np.any(np.asarray(hbr_m) < 0):
         raise ValueError(f"hbr_m: must be >= 0 m, got {hbr_m}")
     shape = np.broadcast_shapes(m.shape[:-1], np.shape(cov_xz_m2)[:-2], np.shape(hbr_m))
-    p1, p2, s1, s2, r, status, bad = _principal(m, cov_xz_m2, hbr_m)
+    p1, p2, s1, s2, r, status, bad, p_log = _principal(m, cov_xz_m2, hbr_m)
     if relative_speed_mps is not None:
         zero_v = np.broadcast_to(np.asarray(relative_speed_mps, dtype=float).ravel(), r.shape) == 0
         status[zero_v] |= PcStatus.ZERO_RELATIVE_VELOCITY
         bad = bad | zero_v
-    return shape, p1, p2, s1, s2, r, status, bad | (r == 0)
+    return shape, p1, p2, s1, s2, r, status, bad | (r == 0) | np.isfinite(p_log) | (p_log == -np.inf), p_log
