@@ -68,7 +68,8 @@ SECTIONS: tuple[Section, ...] = (
         F("argp_deg", "float", "Argument of perigee.", 0.0, ge=-360.0, le=360.0),
         F("mass_kg", "float", "Wet mass.", REQUIRED, ge=1e-9),
         F("thrust_n", "float", "Thrust.", REQUIRED, ge=1e-9),
-        F("isp_s", "float", "Specific impulse.", REQUIRED, ge=1e-9),
+        F("isp_s", "float", "Specific impulse (at most 1e5 s, beyond any electric thruster flown or planned).",
+          REQUIRED, ge=1e-9, le=1e5),
     ), required=True),
     Section("target", "The ground point and the pass that flies over it.", (
         F("lat_deg", "float", "Geocentric latitude.", REQUIRED, ge=-90.0, le=90.0),
@@ -303,8 +304,13 @@ def run_revisit(case_path: str | Path, out_dir: str | Path, progress: bool | Non
         meas = fly_plan(case, plan.t_on_s, plan.t_off_s, plan.thrust_sign, plan.t_encounter_s)
         row.update({"t_on_s": plan.t_on_s, "t_off_s": plan.t_off_s, "thrust_sign": plan.thrust_sign, **meas,
                     "planner_miss_km": plan.miss_rad * case.earth.re_m / 1e3})
-        return {**{k: row[k] for k in ("field", "approximation", *keys)}, "time_model": plan.time_model,
-                "status": "ok"}, plan
+        out = {**{k: row[k] for k in ("field", "approximation", *keys)}, "time_model": plan.time_model,
+               "status": "ok"}
+        bad = [k for k in keys if isinstance(out[k], float) and not math.isfinite(out[k])]
+        if bad:  # never a bare NaN in the JSON, never "ok" on numbers that are not
+            out.update({k: None for k in bad}, status="failed",
+                       message=f"non-finite {', '.join(bad)}: the plan or its flight left the model's range")
+        return out, plan
 
     rows, report_time = [], []
     with Progress(7, "keepsim revisit", unit="plans", enabled=progress) as bar:
@@ -328,7 +334,7 @@ def run_revisit(case_path: str | Path, out_dir: str | Path, progress: bool | Non
     out_path = Path(out_dir)
     try:
         out_path.mkdir(parents=True, exist_ok=True)
-        (out_path / "revisit.json").write_text(json.dumps(out, indent=2) + "\n")
+        (out_path / "revisit.json").write_text(json.dumps(out, indent=2, allow_nan=False) + "\n")
     except OSError as exc:
         raise KeepsimError(f"{out_path}: cannot write revisit.json: {exc.strerror}") from None
     return out

@@ -74,6 +74,7 @@ def test_case_loads_in_si(tmp_path):
     ('epoch_utc = "2026-01-01T00:00:00Z"', 'epoch_utc = "yesterday"', 2, "satellite.epoch_utc"),
     ("isp_s = 320.0", "isp_s = 320.0\nnozzle = 3", 11, "satellite.nozzle"),
     ("mass_kg = 2000.0", "mass_kg = true", 8, "satellite.mass_kg"),
+    ("isp_s = 320.0", "isp_s = 1e308", 10, "satellite.isp_s"),  # once gave NaN rows with status "ok"
 ])
 def test_bad_input_names_file_line_and_field(tmp_path, old, new, line, field):
     with pytest.raises(ScenarioError) as err:
@@ -166,3 +167,22 @@ def test_neglecting_the_mass_variation_misses_by_tens_of_km():
 @pytest.mark.parametrize("path", BUNDLED, ids=[p.stem for p in BUNDLED])
 def test_bundled_cases_meet_the_acceptance(path, tmp_path):
     _check_acceptance(run_revisit(path, tmp_path / "out"))
+
+
+def test_a_variant_with_non_finite_results_fails_and_the_json_stays_valid(tmp_path, monkeypatch):
+    """A flight that returns non-finite numbers is reported as ``failed`` with nulls, never as ``ok`` with a
+    bare NaN (which is not JSON)."""
+    import sim.jobs.revisit as rv
+
+    real = rv.fly_plan
+
+    def nan_dv(*args):
+        return {**real(*args), "dv_mps": float("nan")}
+
+    monkeypatch.setattr(rv, "fly_plan", nan_dv)
+    out = run_revisit(SCENARIOS / "revisit_leo400_i52_south.toml", tmp_path / "o")
+    doc = json.loads((tmp_path / "o" / "revisit.json").read_text(), parse_constant=pytest.fail)
+    assert doc == json.loads(json.dumps(out, allow_nan=False))
+    flown = [c for c in doc["cases"] if c["status"] != "infeasible"]
+    assert flown and all(c["status"] == "failed" and c["dv_mps"] is None and "dv_mps" in c["message"]
+                         for c in flown)
