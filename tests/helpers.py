@@ -8,6 +8,7 @@ by the test would kill the child at a step it did not ask for).
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -18,6 +19,8 @@ import pytest
 from sim.jobs.run import RunInterrupted, run
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The published probability-of-collision cases (``tests/reference/pc_cases.json``; sources beside it).
+PC_CASES = json.loads((ROOT / "tests" / "reference" / "pc_cases.json").read_text())["cases"]
 
 
 def root_pythonpath() -> str:

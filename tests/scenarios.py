@@ -18,13 +18,30 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-#: Exponential atmosphere fitted at 500 km (Vallado 4th ed. table 8-4: rho0 at 500 km, scale height 63.822 km).
-EXPONENTIAL_500KM = """[force_model]
-atmosphere = "exponential"
+#: Exponential atmosphere fitted at 500 km (Vallado 4th ed. table 8-4: rho0 at 500 km, scale height 63.822 km):
+#: the ``[force_model]`` keys every small test scenario flies in.
+EXPONENTIAL_500KM_KEYS = """atmosphere = "exponential"
 rho0_kgpm3 = 6.967e-13
 h0_km = 500.0
 scale_height_km = 63.822
-
+"""
+#: The same as a whole ``[force_model]`` section (followed by a blank line).
+EXPONENTIAL_500KM = "[force_model]\n" + EXPONENTIAL_500KM_KEYS + "\n"
+#: The 4-satellite Walker 4/2/1 shell at 550 km, 53 deg (a ``[[shells]]`` table).
+WALKER_4_550 = """[[shells]]
+kind = "walker-delta"
+altitude_km = 550.0
+inclination_deg = 53.0
+total = 4
+planes = 2
+phasing = 1
+"""
+#: The 260 kg, 2.6 m^2 cold-gas spacecraft of the keeping tests (``[spacecraft]`` keys).
+SPACECRAFT_260KG = """mass_kg = 260.0
+drag_area_m2 = 2.6
+cd = 2.2
+isp_s = 220.0
+propellant_kg = 20.0
 """
 
 

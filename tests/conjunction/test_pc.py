@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,8 +29,8 @@ from sim.conjunction.pc import (
 )
 from sim.core.constants import EARTH_ROTATION_RADPS
 from sim.kernels.frames import rtn_basis
+from tests.helpers import PC_CASES
 
-CASES = json.loads((Path(__file__).resolve().parents[1] / "reference" / "pc_cases.json").read_text())["cases"]
 #: Relative precision demanded against independent high-precision computations.
 REL_1E9 = 1e-9
 #: Precision of ln(Pc) (an absolute error in ln Pc is a relative error in Pc).
@@ -73,12 +72,12 @@ def within(value, exp):
     return abs(value - ref) <= exp["abs_tol"]
 
 
-PC2D_CASES = [c for c in CASES if _key(c) is not None]
-FULL_STATE = [c for c in CASES if c["group"] != "orekit_encounter_plane"]
+PC2D_CASES = [c for c in PC_CASES if _key(c) is not None]
+FULL_STATE = [c for c in PC_CASES if c["group"] != "orekit_encounter_plane"]
 
 
 def test_every_group_is_covered():
-    groups = {c["group"] for c in PC2D_CASES} | {c["group"] for c in CASES if c["group"] == "orekit_full_state"}
+    groups = {c["group"] for c in PC2D_CASES} | {c["group"] for c in PC_CASES if c["group"] == "orekit_full_state"}
     assert groups == {"alfano2009", "cara_unit_inline", "cara_pc_method_cdms", "cara_sample_cdms",
                       "orekit_full_state", "orekit_encounter_plane"}
     assert len(PC2D_CASES) >= 95
@@ -96,7 +95,7 @@ def test_foster_matches_reference_case(case):
     assert within(float(est.pc), exp), (float(est.pc), exp["value"])
 
 
-TCA_CASES = [c for c in CASES if "pc2d_tca_adjusted" in c["expected"]]
+TCA_CASES = [c for c in PC_CASES if "pc2d_tca_adjusted" in c["expected"]]
 
 
 @pytest.mark.parametrize("case", TCA_CASES, ids=[c["id"] for c in TCA_CASES])
@@ -105,7 +104,7 @@ def test_linear_tca_refinement_matches_cara(case):
     assert within(float(est.pc), case["expected"]["pc2d_tca_adjusted"])
 
 
-ORE_FULL = [c for c in CASES if c["group"] == "orekit_full_state"]
+ORE_FULL = [c for c in PC_CASES if c["group"] == "orekit_full_state"]
 
 
 @pytest.mark.parametrize("case", ORE_FULL, ids=[c["id"] for c in ORE_FULL])
@@ -133,7 +132,7 @@ def test_swapping_objects_leaves_pc_unchanged(case):
 
 
 def test_batch_equals_single_calls():
-    plane = [c for c in CASES if c["group"] == "orekit_encounter_plane"]
+    plane = [c for c in PC_CASES if c["group"] == "orekit_encounter_plane"]
     miss = np.array([[c["xm"], c["ym"]] for c in plane], dtype=float)
     cov = np.array([np.diag([c["sigma_x"] ** 2, c["sigma_y"] ** 2]) for c in plane])
     hbr = np.array([c["hbr"] for c in plane], dtype=float)
@@ -264,7 +263,7 @@ def test_chan_answers_misses_beyond_double_precision_of_its_series():
 
 def test_chan_agrees_with_foster_in_its_regime():
     """Chan's equal-area disk is good when R is small against the minor sigma (Chan 2008, ch. 5)."""
-    plane = [c for c in CASES if c["group"] == "orekit_encounter_plane"]
+    plane = [c for c in PC_CASES if c["group"] == "orekit_encounter_plane"]
     n_checked = 0
     for c in plane:
         sig = np.array([c["sigma_x"], c["sigma_y"]])
@@ -279,7 +278,7 @@ def test_chan_agrees_with_foster_in_its_regime():
 
 @pytest.mark.parametrize("case_id", ["cara_sample_OmitronTestCase_Test01_HighPc", "alfano09_case03"])
 def test_monte_carlo_brackets_foster(case_id):
-    case = next(c for c in CASES if c["id"] == case_id)
+    case = next(c for c in PC_CASES if c["id"] == case_id)
     res = probability_of_collision(*states(case), method="montecarlo", n_samples=400_000, rng=2024)
     foster = float(probability_of_collision(*states(case)).pc)
     mc = res.estimate
@@ -301,7 +300,7 @@ def test_monte_carlo_is_reproducible_with_a_seed():
 
 def test_npd_cases_give_zero_with_a_remediation_flag():
     for cid in ("cara_npd_covariance", "cara_sample_OmitronTestCase_Test07_NonPDCovariance"):
-        est = computed_pc(next(c for c in CASES if c["id"] == cid))
+        est = computed_pc(next(c for c in PC_CASES if c["id"] == cid))
         assert est.status & PcStatus.REMEDIATED
         assert 0.0 <= float(est.pc) <= 1e-10
 
@@ -340,7 +339,7 @@ def test_negative_hbr_is_rejected():
 # ------------------------------------------------------------------ frames
 
 def test_encounter_frame_follows_cara_convention():
-    case = next(c for c in CASES if c["id"] == "alfano09_case05")
+    case = next(c for c in PC_CASES if c["id"] == "alfano09_case05")
     r1, v1, c1, r2, v2, c2, _ = states(case)
     plane = encounter_plane(r1, v1, c1, r2, v2, c2)
     x, y, z = plane.basis

@@ -31,6 +31,7 @@ from sim.kernels.mean_elements import cartesian_to_mean
 from sim.propagation.dynamics import Dynamics
 from sim.propagation.fleet import ForceModel
 from sim.propagation.numerical import propagate_fleet
+from tests.scenarios import EXPONENTIAL_500KM_KEYS
 from tests.tolerances import ONE_MS
 
 EARTH = EarthModel()
@@ -215,11 +216,7 @@ seed = 3
 [force_model]
 j2 = true
 drag = true
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-[spacecraft]
+{EXPONENTIAL_500KM_KEYS}[spacecraft]
 mass_kg = 100.0
 drag_area_m2 = 5.0
 cd = 2.2

@@ -36,9 +36,9 @@ from sim.io.ccsds import (
     write_oem,
     write_opm,
 )
+from tests.helpers import PC_CASES
 from tests.tolerances import ONE_UM
 
-CASES = json.loads((Path(__file__).resolve().parents[1] / "reference" / "pc_cases.json").read_text())["cases"]
 #: Round trip km <-> m of a double: at most an ulp or two of the SI value.
 REL_ULP = 4e-16
 
@@ -73,8 +73,8 @@ def test_format_ccsds_time_rounds():
 
 # ------------------------------------------------------------------ CDM
 
-HBR_CASE = next(c for c in CASES if c["id"].startswith("cara_cdm_000020580_conj_000022015"))
-CDM_CASES = [c for c in CASES if "cov1_rtn" in c and "tca_utc" in c and c["frame"].startswith("EME2000")]
+HBR_CASE = next(c for c in PC_CASES if c["id"].startswith("cara_cdm_000020580_conj_000022015"))
+CDM_CASES = [c for c in PC_CASES if "cov1_rtn" in c and "tca_utc" in c and c["frame"].startswith("EME2000")]
 
 
 def _kvn_cov(c):
@@ -533,7 +533,6 @@ def test_every_valid_cdm_of_orekit_and_cara_has_only_standard_keywords():
 @needs_external
 def test_keepsim_pc_of_cara_cdms_beside_their_own_value(capsys):
     """``keepsim pc --cdm``: every CARA CDM that gives a Pc and an HBR reproduces it to 0.05 %."""
-    import json
 
     from sim.jobs.cli import main
 

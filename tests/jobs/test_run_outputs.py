@@ -8,7 +8,9 @@ import textwrap
 import numpy as np
 import pandas as pd
 
-SCENARIO = """
+from tests.scenarios import EXPONENTIAL_500KM_KEYS, WALKER_4_550
+
+SCENARIO = ("""
 [scenario]
 name = "tiny"
 epoch_utc = "2026-01-01T00:00:00Z"
@@ -17,29 +19,18 @@ seed = 2
 [force_model]
 j2 = true
 drag = true
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-[spacecraft]
+""" + EXPONENTIAL_500KM_KEYS + """[spacecraft]
 mass_kg = 100.0
 drag_area_m2 = 1.0
 cd = 2.2
 isp_s = 220.0
 propellant_kg = 2.0
-[[shells]]
-kind = "walker-delta"
-altitude_km = 550.0
-inclination_deg = 53.0
-total = 4
-planes = 2
-phasing = 1
-[policy]
+""" + WALKER_4_550 + """[policy]
 kind = "{kind}"
 check_interval_s = 3600.0
 [output]
 sample_step_s = 600.0
-"""
+""")
 
 
 def test_rrd_of_a_run_matches_its_tables(tmp_path):

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import pandas as pd
 
+from tests.scenarios import EXPONENTIAL_500KM_KEYS, SPACECRAFT_260KG
+
 #: ``.format(name=, days=, drag=, spacecraft=, i_deg=, policy=)`` (see :func:`one_satellite`).
-ONE_SATELLITE = """
+ONE_SATELLITE = ("""
 [scenario]
 name = "{name}"
 epoch_utc = "2026-01-01T00:00:00Z"
@@ -15,17 +17,8 @@ seed = 1
 [force_model]
 j2 = true
 drag = {drag}
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 2.6
-cd = 2.2
-isp_s = 220.0
-propellant_kg = 20.0
-{spacecraft}
+""" + EXPONENTIAL_500KM_KEYS + """[spacecraft]
+""" + SPACECRAFT_260KG + """{spacecraft}
 [[satellites]]
 id = "SAT"
 elements = "mean"
@@ -42,7 +35,7 @@ check_interval_s = 21600.0
 {policy}
 [output]
 sample_step_s = 1800.0
-"""
+""")
 
 
 def one_satellite(days: float, *, policy: str = "", drag: str = "true", i_deg: float = 53.0, spacecraft: str = "",

@@ -14,11 +14,12 @@ from sim.conjunction.pc import pc_foster_2d
 from sim.conjunction.predict import predict_fleet
 from sim.conjunction.screen import ScreeningVolume, screen_grid
 from sim.engine.manoeuvres import ImpulseTable, Plan
+from tests.scenarios import EXPONENTIAL_500KM_KEYS
 
 NS = 1_000_000_000
 SCENARIOS = Path(__file__).resolve().parents[2] / "constellations" / "scenarios"
 
-SCENARIO = """
+SCENARIO = ("""
 [scenario]
 name = "avoid-test"
 epoch_utc = "2026-01-01T00:00:00Z"
@@ -27,11 +28,7 @@ seed = 3
 
 [force_model]
 drag = true
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-
+""" + EXPONENTIAL_500KM_KEYS + """
 [spacecraft]
 mass_kg = 260.0
 drag_area_m2 = 2.6
@@ -50,7 +47,7 @@ kind = "none"
 [screening]
 enabled = true
 horizon_days = 1.0
-"""
+""")
 
 
 class Collect:

@@ -10,6 +10,7 @@ import pytest
 from policies.base import validate_policy_table
 from sim.core.errors import ConfigError
 from tests.policies.scenarios import boxed
+from tests.scenarios import WALKER_4_550
 
 
 def test_policy_configs_reject_unknown_keys_and_bad_values():
@@ -50,14 +51,7 @@ def test_resumed_absolute_and_relative_runs_give_identical_tables(tmp_path):
     text = boxed(10.0, 2.0)
     text = text.replace("propellant_kg = 20.0", """propellant_kg = 20.0
 ballistic_spread_frac = 0.3
-injection_sigma_a_m = 30.0""").replace('[[satellites]]', '''[[shells]]
-kind = "walker-delta"
-altitude_km = 550.0
-inclination_deg = 53.0
-total = 4
-planes = 2
-phasing = 1
-[[satellites]]''')
+injection_sigma_a_m = 30.0""").replace('[[satellites]]', WALKER_4_550 + '[[satellites]]')
     for policy in ("absolute", "relative"):
         path = tmp_path / f"{policy}.toml"
         path.write_text(text.replace('kind = "absolute"', f'kind = "{policy}"')

@@ -34,6 +34,7 @@ from policies.keeping import (
 )
 from sim.core.constants import EarthModel
 from sim.core.errors import ConfigError
+from tests.scenarios import EXPONENTIAL_500KM_KEYS, SPACECRAFT_260KG
 from tests.tolerances import ONE_MM, THREE_PERCENT
 
 MU = 3.986004418e14
@@ -42,7 +43,7 @@ A_M = EARTH.re_m + 550e3
 I_RAD = np.deg2rad(53.0)
 FIVE_PERCENT = 0.05
 
-SHELL = """
+SHELL = ("""
 [scenario]
 name = "relative-{name}"
 epoch_utc = "2026-01-01T00:00:00Z"
@@ -52,17 +53,8 @@ seed = 3
 j2 = true
 drag = true
 fidelity = "mean"
-atmosphere = "exponential"
-rho0_kgpm3 = 6.967e-13
-h0_km = 500.0
-scale_height_km = 63.822
-[spacecraft]
-mass_kg = 260.0
-drag_area_m2 = 2.6
-cd = 2.2
-isp_s = 220.0
-propellant_kg = 20.0
-ballistic_spread_frac = 0.05
+""" + EXPONENTIAL_500KM_KEYS + """[spacecraft]
+""" + SPACECRAFT_260KG + """ballistic_spread_frac = 0.05
 injection_sigma_a_m = 20.0
 injection_sigma_u_deg = 0.005
 injection_sigma_i_deg = 0.001
@@ -84,7 +76,7 @@ spacing_box_km = 10.0
 {relative}
 [output]
 sample_step_s = 3600.0
-"""
+""")
 #: a launch-batch bias: 300 m high and 0.015 deg more inclined (the acceptance check uses other values)
 BIAS = "injection_bias_a_m = 300.0\ninjection_bias_i_deg = 0.015"
 
