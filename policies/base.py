@@ -195,6 +195,17 @@ def is_plugin(kind: str) -> bool:
     return kind not in REGISTRY and ":" in kind
 
 
+#: Why a plugin needs ``--allow-plugin`` (the one wording of every command that refuses one).
+PLUGIN_REFUSAL = ("is a plugin policy: Python code that keepsim would import and run; pass --allow-plugin to run it "
+                  "(only for code you trust)")
+
+
+def check_plugin_allowed(kind: str, allow_plugin: bool, field: str = "kind") -> None:
+    """Refuse (:class:`ConfigError` on ``field``) a ``module:Class`` policy unless the user allowed plugins."""
+    if is_plugin(kind) and not allow_plugin:
+        raise ConfigError(field, f"{kind!r} {PLUGIN_REFUSAL}")
+
+
 def policy_class(kind: str, allow_plugin: bool = False) -> type:
     """The class for a registered name or, with ``allow_plugin``, an explicit ``"module:Class"`` plugin path.
 
@@ -206,9 +217,7 @@ def policy_class(kind: str, allow_plugin: bool = False) -> type:
         if ":" not in kind:
             raise ConfigError("kind", f"unknown policy {kind!r} (built-in: {', '.join(sorted(REGISTRY))}; "
                                       "plugins as 'module:Class')")
-        if not allow_plugin:
-            raise ConfigError("kind", f"{kind!r} is a plugin policy (Python code keepsim would import and run); "
-                                      "pass --allow-plugin to run it")
+        check_plugin_allowed(kind, allow_plugin)
         target = kind
     module_name, _, class_name = target.partition(":")
     try:

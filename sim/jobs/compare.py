@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from policies.base import REGISTRY
+from policies.base import REGISTRY, check_plugin_allowed
 from sim.core.constants import JULIAN_YEAR_S
 from sim.core.errors import KeepsimError
 from sim.jobs.outpaths import check_output_dir
@@ -325,9 +325,7 @@ def compare(scenario: str | Path, policies: list[str], out: str | Path, years: f
     for label, kind, _overrides in specs:
         if kind not in REGISTRY and ":" not in kind:
             raise KeepsimError(f"--policies: unknown policy {kind!r} (built-in: {', '.join(sorted(REGISTRY))})")
-        if kind not in REGISTRY and not allow_plugin:  # refused before any run starts
-            raise KeepsimError(f"--policies: {kind!r} is a plugin policy (Python code keepsim would import); "
-                               "pass --allow-plugin to run it (only for code you trust)")
+        check_plugin_allowed(kind, allow_plugin, "--policies")  # refused before any run starts
         check_output_dir(out / label, "--out")
     out.mkdir(parents=True, exist_ok=True)
     for label, kind, overrides in specs:

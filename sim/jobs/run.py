@@ -39,6 +39,7 @@ import sim.jobs.finalize as finish
 from policies.avoidance import make_collision_hooks
 from policies.base import (
     PolicyContext,
+    check_plugin_allowed,
     is_plugin,
     make_policy,
     policy_class,
@@ -149,14 +150,6 @@ class _Progress:
         self.bar.close()
 
 
-def _check_plugin(kind: str, allow_plugin: bool, where: str) -> None:
-    """Refuse a ``module:Class`` policy unless the user asked for plugins on this command line."""
-
-    if is_plugin(kind) and not allow_plugin:
-        raise KeepsimError(f"{where}: {kind!r} is a plugin policy: Python code that keepsim would import and run; "
-                           "pass --allow-plugin to run it (only for code you trust)")
-
-
 def _resume_refusals(scenario_path, years, policy, seed) -> None:
     given = [name for name, v in (("a SCENARIO argument", scenario_path), ("--years", years),
                                   ("--policy", policy), ("--seed", seed)) if v is not None]
@@ -207,8 +200,8 @@ def run(scenario_path: str | Path | Scenario | None, out_dir: str | Path, *, yea
             scenario_path = scenario.source_path
         else:
             scenario = load_run_scenario(scenario_path, years=years, policy=policy, seed=seed)
-        _check_plugin(scenario.policy.kind, allow_plugin,
-                      "--policy" if policy is not None else f"{scenario_path}: policy.kind")
+        check_plugin_allowed(scenario.policy.kind, allow_plugin,
+                             "--policy" if policy is not None else f"{scenario_path}: policy.kind")
         _validate_active_policy(scenario, allow_plugin)
         claim_dir(out, overwrite)
         lock = DirLock(out)
@@ -271,7 +264,7 @@ def _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, a
     if has_checkpoint:
         checkpoint = load_checkpoint(out)
         verify_parts(out, checkpoint[1])
-    _check_plugin(opts["policy"], allow_plugin, f"{out / 'run.json'}: policy")
+    check_plugin_allowed(opts["policy"], allow_plugin, f"{out / 'run.json'}: policy")
     scenario = load_run_scenario(out / "scenario.toml", policy=opts["policy"], seed=opts["seed"])
     _validate_active_policy(scenario, allow_plugin)
     rrd = rrd if rrd is not None else opts.get("rrd")

@@ -40,11 +40,10 @@ def npd_input(cov_m2) -> np.ndarray:
     below ``-NPD_INPUT_RTOL`` of its largest: not positive semi-definite, so the plane covariance it gives
     may be remediated (CARA's clipping) and the three estimators need not agree."""
     c = np.asarray(cov_m2, dtype=float)[..., :3, :3]
-    with np.errstate(invalid="ignore"):
-        w = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2))) if np.isfinite(c).all() else None
-    if w is None:
-        return np.zeros(c.shape[:-2], dtype=bool)
-    return w[..., 0] < -NPD_INPUT_RTOL * np.abs(w[..., -1])
+    finite = np.isfinite(c).all(axis=(-2, -1))  # a non-finite one is the plane kernels' INVALID_COVARIANCE
+    c = np.where(finite[..., None, None], c, 0.0)
+    w = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
+    return finite & (w[..., 0] < -NPD_INPUT_RTOL * np.abs(w[..., -1]))
 
 
 def probability_of_collision(r1_m, v1_mps, cov1_m2, r2_m, v2_mps, cov2_m2, hbr_m, *, method: str = "foster",

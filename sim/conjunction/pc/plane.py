@@ -128,4 +128,4 @@ def plane_inputs(miss_xz_m, cov_xz_m2, hbr_m, relative_speed_mps):
         zero_v = np.broadcast_to(np.asarray(relative_speed_mps, dtype=float).ravel(), r.shape) == 0
         status[zero_v] |= PcStatus.ZERO_RELATIVE_VELOCITY
         bad = bad | zero_v
-    return shape, p1, p2, s1, s2, r, status, bad | (r == 0) | np.isfinite(p_log) | (p_log == -np.inf), p_log
+    return shape, p1, p2, s1, s2, r, status, bad | (r == 0) | ~np.isnan(p_log), p_log

@@ -40,7 +40,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from policies.base import is_plugin, validate_policy_table
+from policies.base import check_plugin_allowed, validate_policy_table
 from sim.core.errors import ConfigError, KeepsimError, ScenarioError
 from sim.engine import fingerprint
 from sim.io.scenario import apply_overrides, load_scenario_text
@@ -344,10 +344,8 @@ def run_sweep(scenario: str | Path, samples: int, vary: Iterable[str] | Mapping[
     t0 = time.perf_counter()
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ConfigError("--retries", f"must be an integer >= 0, got {retries!r}")
-    for kind in _policies(policies):
-        if is_plugin(kind) and not allow_plugin:  # refused before anything is loaded or imported
-            raise ConfigError("--policies", f"{kind!r} is a plugin policy (Python code keepsim would import); "
-                                            "pass --allow-plugin to run it (only for code you trust)")
+    for kind in _policies(policies):  # refused before anything is loaded or imported
+        check_plugin_allowed(kind, allow_plugin, "--policies")
     plan = plan_sweep(scenario, samples, vary, policies, seed, years)
     out = Path(out)
     _prepare_out(out, plan)
