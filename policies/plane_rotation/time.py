@@ -30,8 +30,19 @@ from scipy.interpolate import CubicSpline
 from sim.kernels.mean_elements import cartesian_to_mean, mean_to_osculating, mean_to_true_latitude_elements
 from sim.kernels.secular import secular_rates
 
-#: Sample spacing of the mean-element time table, s (the short-period terms have a half-orbit period).
+#: Sample spacing of the mean-element time table, s (the short-period terms have a half-orbit period) ...
 TABLE_STEP_S = 20.0
+#: ... and at most this many samples per orbital period: above a 10,000 s period (about 3,650 km up) the spacing
+#: grows with the period, so the table holds at most ``SAMPLES_PER_PERIOD`` samples per revolution of the horizon
+#: whatever the orbit and the Earth model (a period 3e4 times too long, from mu in km^3/s^2, once tabulated
+#: 2.1e7 samples, gigabytes). A cubic spline through 500 samples a period interpolates a twice-per-revolution
+#: term to 5e-9 of its amplitude (6e-8 with the 270 samples of 20 s in a 5,400 s LEO period).
+SAMPLES_PER_PERIOD = 500
+
+
+def table_step_s(period_s: float) -> float:
+    """Spacing of the time table of an orbit of period ``period_s``: ``max(TABLE_STEP_S, period / 500)``, s."""
+    return max(TABLE_STEP_S, period_s / SAMPLES_PER_PERIOD)
 
 
 class LinearTime:
@@ -66,6 +77,9 @@ class MeanElementTime:
     t0_s : planning time, s.
     horizon_s : span to tabulate after ``t0_s``, s.
     earth : :class:`sim.core.constants.EarthModel` (mu, Re, J2).
+
+    ``samples`` is the length of the table: ``horizon / table_step_s(period) + 5``, at most
+    ``SAMPLES_PER_PERIOD`` per period of the horizon plus 5.
     """
 
     kind = "mean"
@@ -75,8 +89,9 @@ class MeanElementTime:
         if not np.all(np.isfinite(mean0)):
             raise ValueError("state_eci: the mean elements of the planning state did not converge")
         rates = secular_rates(mean0, earth)
-        n = int(np.ceil(horizon_s / TABLE_STEP_S)) + 4
-        dt = TABLE_STEP_S * np.arange(-2, n - 1)
+        step = table_step_s(2.0 * np.pi * np.sqrt(mean0[0] ** 3 / earth.mu_m3ps2))
+        n = int(np.ceil(horizon_s / step)) + 4
+        dt = step * np.arange(-2, n - 1)
         means = mean0[None, :] + dt[:, None] * rates[None, :]
         osc = mean_to_true_latitude_elements(mean_to_osculating(means, earth))
         u, raan, inc = np.unwrap(osc[:, 5]), np.unwrap(osc[:, 4]), osc[:, 3]
@@ -92,6 +107,7 @@ class MeanElementTime:
         self._t = CubicSpline(v, self.t0 + dt)
         self._r = CubicSpline(self.t0 + dt, radius)
         self.nu0 = float(self._dv(self.t0))
+        self.samples = dt.size
 
     def radius_m(self, t_s) -> float:
         return float(self._r(t_s))

@@ -13,24 +13,33 @@ import numpy as np
 NS_PER_S = 1_000_000_000
 
 
-def parse_epoch_utc(text: str) -> np.datetime64:
+def parse_epoch_utc(text: str, *, zone_required: bool = True) -> np.datetime64:
     """Parse an ISO-8601 UTC epoch (``YYYY-MM-DDTHH:MM:SS[.fff]Z``) to ``datetime64[ns]``.
 
-    Raises ``ValueError`` naming the accepted form when the text is not such an epoch.
+    The time zone must be written (a trailing ``Z`` or ``+00:00``): an epoch read from a file without it could be
+    local time, 1 to 14 hours away, so every reader of user input refuses it. ``zone_required=False`` is for
+    epochs handed over in code (:func:`as_epoch`), which ``numpy.datetime64`` reads as UTC anyway. Raises
+    ``ValueError`` naming the accepted form when the text is not such an epoch.
     """
+    example = "2026-01-01T00:00:00Z"
     if not isinstance(text, str):
-        raise ValueError(f"epoch_utc: expected an ISO-8601 UTC string like 2026-01-01T00:00:00Z, got {text!r}")
+        raise ValueError(f"epoch_utc: expected an ISO-8601 UTC string like {example}, got {text!r}")
     s = text.strip()
     if s.endswith("Z"):
         s = s[:-1]
     elif s.endswith("+00:00"):
         s = s[:-6]
+    elif zone_required and s:
+        try:
+            naive = _dt.datetime.fromisoformat(s).tzinfo is None
+        except ValueError:
+            naive = False
+        if naive:
+            raise ValueError(f"epoch_utc: write the time zone: UTC with a trailing Z, like {example}, got {text!r}")
     try:
         parsed = _dt.datetime.fromisoformat(s)
     except ValueError:
-        raise ValueError(
-            f"epoch_utc: expected an ISO-8601 UTC string like 2026-01-01T00:00:00Z, got {text!r}"
-        ) from None
+        raise ValueError(f"epoch_utc: expected an ISO-8601 UTC string like {example}, got {text!r}") from None
     if parsed.tzinfo is not None:
         raise ValueError(f"epoch_utc: give the epoch in UTC with a trailing Z, got {text!r}")
     if not 1678 <= parsed.year <= 2261:  # the range of datetime64[ns]; outside it numpy wraps silently
@@ -41,7 +50,7 @@ def parse_epoch_utc(text: str) -> np.datetime64:
 def as_epoch(epoch) -> np.datetime64:
     """A UTC epoch as ``datetime64[ns]``, given as a ``datetime64`` or an ISO-8601 string (:func:`parse_epoch_utc`):
     the one spelling the kernels accept for an epoch argument."""
-    return parse_epoch_utc(epoch) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
+    return parse_epoch_utc(epoch, zone_required=False) if isinstance(epoch, str) else np.datetime64(epoch, "ns")
 
 
 def seconds_to_ns(t_s) -> np.ndarray:

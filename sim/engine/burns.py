@@ -6,6 +6,13 @@ an event; a finite burn switches the thrust parameters on for its duration and i
 recorded at its end; an impulse given at an argument of latitude is turned into a time by root finding
 on dense output. Every outcome is sent to the recorders as a manoeuvre row.
 
+A satellite *runs dry* when its tank is empty (at the start of the run or after a burn) or when a planned
+burn, with its execution errors, needs more propellant than is left: the burn is refused
+(``refused_propellant``), the event ``propellant_exhausted`` is logged once (its value: the propellant
+left, kg) and the fleet's ``exhausted_ns`` holds the time. From then on its usable propellant is zero: the
+policies' view shows none (so they plan nothing more for it) and any burn still planned is refused, so
+what follows is free drift, and the summary says so.
+
 :class:`ManoeuvreExecutor` is a component of :class:`sim.engine.simulation.Simulation`: it acts on the run's
 :class:`sim.engine.state.EngineState` (fleet, queue, burns in progress, fits, random streams) and asks the
 :class:`sim.engine.advance.FleetPropagator` for orbit periods and dense output.
@@ -27,6 +34,11 @@ from sim.engine.state import EngineState
 from sim.kernels.elements import cartesian_to_nonsingular
 from sim.kernels.frames import eci_to_rtn
 from sim.propagation.numerical import STATUS_OK
+
+#: A tank holding less than this fraction of the satellite's mass is empty (rounding of the rocket equation).
+EMPTY_TANK_FRAC = 1e-9
+#: Propellant a burn may need beyond what is left (rounding of the rocket equation), kg.
+PROPELLANT_SLACK_KG = 1e-12
 
 
 class ManoeuvreExecutor:
@@ -97,9 +109,38 @@ class ManoeuvreExecutor:
         self.state.queue.push(Event(int(ev.t_ns + round(roots[0] * NS)), Priority.MANOEUVRE, EventKind.MANOEUVRE,
                                     data))
 
+    def mark_empty_tanks(self, t_ns: int) -> None:
+        """Declare dry every active satellite whose tank is empty at ``t_ns`` (the start of a run)."""
+        f = self.state.fleet
+        empty = (f.status == ACTIVE) & (f.exhausted_ns < 0) & (f.propellant_kg <= EMPTY_TANK_FRAC * f.mass_kg)
+        for k in np.flatnonzero(empty):
+            self._run_dry(int(k), t_ns, "no propellant at the start of the run")
+
+    def _run_dry(self, k: int, t_ns: int, why: str) -> None:
+        """Satellite ``k`` has run out of propellant at ``t_ns``: note the time and log it (once)."""
+        f = self.state.fleet
+        if f.exhausted_ns[k] >= 0:
+            return
+        f.exhausted_ns[k] = t_ns
+        left_kg = max(float(f.propellant_kg[k]), 0.0)
+        self.recorders.event(t_ns, f.ids[k], "propellant_exhausted",
+                             f"propellant exhausted: {why}; no further burn is flown, the satellite drifts freely",
+                             left_kg)
+
     def _unavailable(self, k: int, t_ns: int) -> str | None:
+        """Why satellite ``k`` cannot burn at ``t_ns`` before any propellant is reckoned: it has run dry, or a
+        fault (:func:`sim.engine.faults.thruster_unavailable`); None if it can."""
         st = self.state
+        if st.fleet.exhausted_ns[k] >= 0:
+            return "propellant"
         return thruster_unavailable(self.config.faults, st.fleet.ids[k], t_ns, st.streams.faults[k], st.missed_done)
+
+    def _short_of_propellant(self, k: int, need_kg: float) -> str | None:
+        """Why the tank of satellite ``k`` cannot deliver ``need_kg`` (how much it needs and has), or None."""
+        left_kg = float(self.state.fleet.propellant_kg[k])
+        if need_kg > left_kg + PROPELLANT_SLACK_KG:
+            return f"needs {need_kg:.4g} kg, {max(left_kg, 0.0):.4g} kg left"
+        return None
 
     def _refuse(self, row: dict, k: int, t_ns: int, reason: str, message: str) -> None:
         """Record a refused manoeuvre (zero Δv, ``refused_<reason>``) and its ``burn_refused`` event."""
@@ -116,17 +157,21 @@ class ManoeuvreExecutor:
         row = {"t_ns": int(ev.t_ns), "sat_id": f.ids[k], "kind": ev.data["kind"], "policy": ev.data["policy"],
                "type": "impulse", "planned_dv_r_mps": planned[0], "planned_dv_t_mps": planned[1],
                "planned_dv_n_mps": planned[2], "duration_s": 0.0, "mass_before_kg": float(f.mass_kg[k])}
+        what = f"{ev.data['kind']} burn of {np.linalg.norm(planned):.4g} m/s"
         reason = self._unavailable(k, ev.t_ns)
+        short = None
         if reason is None:
             mag_bias, point_bias = error_biases(self.config.faults, f.ids[k], ev.t_ns)
             c = self.config
             dv = perturb_dv(planned, c.magnitude_sigma_frac, c.pointing_sigma_rad, self.state.streams.execution[k],
                             mag_bias, point_bias)
             need = float(propellant_for_dv_kg(f.mass_kg[k], np.linalg.norm(dv), f.isp_s[k]))
-            if need > f.propellant_kg[k] + 1e-12:
-                reason = "propellant"
+            short = self._short_of_propellant(k, need)
+            reason = "propellant" if short is not None else None
         if reason is not None:
-            self._refuse(row, k, ev.t_ns, reason, f"{ev.data['kind']} burn of {np.linalg.norm(planned):.4g} m/s")
+            self._refuse(row, k, ev.t_ns, reason, what)
+            if short is not None:
+                self._run_dry(k, ev.t_ns, f"the {what} {short}")
             return
         f.state_eci[k] = apply_impulse(f.state_eci[k], dv)
         f.mass_kg[k] -= need
@@ -134,8 +179,13 @@ class ManoeuvreExecutor:
         f.n_manoeuvres[k] += 1
         self.state.fits.expire(k)
         self._record_manoeuvre(row, dv, "executed", float(f.mass_kg[k]))
-        if f.propellant_kg[k] <= 1e-9 * f.mass_kg[k]:
-            self.recorders.event(ev.t_ns, f.ids[k], "propellant_exhausted", "tank empty")
+        self._check_tank(k, ev.t_ns)
+
+    def _check_tank(self, k: int, t_ns: int) -> None:
+        """After a burn: declare satellite ``k`` dry if its tank is now empty."""
+        f = self.state.fleet
+        if f.propellant_kg[k] <= EMPTY_TANK_FRAC * f.mass_kg[k]:
+            self._run_dry(k, t_ns, "tank empty after the burn")
 
     def _record_manoeuvre(self, row: dict, dv_rtn: np.ndarray, status: str, mass_after: float) -> None:
         row = dict(row)
@@ -150,23 +200,27 @@ class ManoeuvreExecutor:
         if f.status[k] != ACTIVE:
             return
         b = self.state.burns
-        mdot = d["thrust_n"] / (f.isp_s[k] * G0_MPS2)
-        need = mdot * d["duration_s"]
+        what = f"finite burn of {d['duration_s']:.1f} s"
         reason = self._unavailable(k, ev.t_ns)
-        if reason is None and need > f.propellant_kg[k] + 1e-12:
-            reason = "propellant"
         if reason is None and b.burning[k]:
             reason = "overlapping_burn"
+        short = None
+        if reason is None:
+            mag_bias, point_bias = error_biases(self.config.faults, f.ids[k], ev.t_ns)
+            direction = perturb_dv(np.array(d["dir"]), self.config.magnitude_sigma_frac,
+                                   self.config.pointing_sigma_rad, self.state.streams.execution[k], mag_bias,
+                                   point_bias)
+            thrust_vec = d["thrust_n"] * direction
+            short = self._short_of_propellant(k, np.linalg.norm(thrust_vec) / (f.isp_s[k] * G0_MPS2) * d["duration_s"])
+            reason = "propellant" if short is not None else None
         if reason is not None:
             row = {"t_ns": int(ev.t_ns), "sat_id": f.ids[k], "kind": d["kind"], "policy": d["policy"],
                    "type": "finite", "planned_dv_r_mps": np.nan, "planned_dv_t_mps": np.nan,
                    "planned_dv_n_mps": np.nan, "duration_s": d["duration_s"], "mass_before_kg": float(f.mass_kg[k])}
-            self._refuse(row, k, ev.t_ns, reason, f"finite burn of {d['duration_s']:.1f} s")
+            self._refuse(row, k, ev.t_ns, reason, what)
+            if short is not None:
+                self._run_dry(k, ev.t_ns, f"the {what} {short}")
             return
-        mag_bias, point_bias = error_biases(self.config.faults, f.ids[k], ev.t_ns)
-        direction = perturb_dv(np.array(d["dir"]), self.config.magnitude_sigma_frac, self.config.pointing_sigma_rad,
-                               self.state.streams.execution[k], mag_bias, point_bias)
-        thrust_vec = d["thrust_n"] * direction
         rtn = (b.thrust_r_n, b.thrust_t_n, b.thrust_n_n)
         inertial = (b.thrust_x_n, b.thrust_y_n, b.thrust_z_n)
         for component in rtn + inertial:
@@ -204,3 +258,4 @@ class ManoeuvreExecutor:
                "planned_dv_t_mps": np.nan, "planned_dv_n_mps": np.nan, "duration_s": d.get("duration_s", 0.0),
                "mass_before_kg": float(m0)}
         self._record_manoeuvre(row, dv * direction, "executed", float(m1))
+        self._check_tank(k, ev.t_ns)

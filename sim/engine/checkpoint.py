@@ -29,7 +29,8 @@ from sim.engine.events import EventQueue
 from sim.engine.state import EngineState
 
 CHECKPOINT_NAME = "checkpoint.npz"
-FORMAT_VERSION = 3  # 2: the parts manifest (rows and SHA-256 of every committed part); 3: one engine state
+FORMAT_VERSION = 4  # 2: the parts manifest (rows and SHA-256 of every committed part); 3: one engine state;
+#                     4: the fleet's exhausted_ns
 _DAMAGED = "the run directory is damaged and cannot be resumed exactly; start the run again with --overwrite"
 
 

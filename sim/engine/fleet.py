@@ -27,6 +27,9 @@ class Fleet:
     ``(a, ex, ey, i, raan, alpha)`` at the epoch (alpha = mean argument of latitude); ``group`` the plane
     (or formation) label and ``slot`` the index inside it. ``cr_area_m2`` is the radiation-pressure
     coefficient times the sunlit area, m^2 (zeros when absent; used only when the force model has SRP).
+    ``retired_ns`` is when a satellite left the run (reentry, numerical failure), ``exhausted_ns`` when it ran
+    out of propellant (its tank empty, or too low for a planned burn: :mod:`sim.engine.burns`), ns since the
+    epoch; -1 not (yet).
     """
 
     ids: tuple[str, ...]
@@ -45,6 +48,7 @@ class Fleet:
     drag_dv_mps: np.ndarray = None
     n_manoeuvres: np.ndarray = None
     retired_ns: np.ndarray = None
+    exhausted_ns: np.ndarray = None
 
     def __post_init__(self) -> None:
         n = len(self.ids)
@@ -70,8 +74,9 @@ class Fleet:
                 setattr(self, name, np.zeros(n))
         if self.n_manoeuvres is None:
             self.n_manoeuvres = np.zeros(n, dtype=np.int64)
-        if self.retired_ns is None:
-            self.retired_ns = np.full(n, -1, dtype=np.int64)
+        for name in ("retired_ns", "exhausted_ns"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(n, -1, dtype=np.int64))
         self.index = {sid: k for k, sid in enumerate(self.ids)}
 
     def __len__(self) -> int:
@@ -82,11 +87,18 @@ class Fleet:
         return self.mass_kg - self.dry_mass_kg
 
     @property
+    def usable_propellant_kg(self) -> np.ndarray:
+        """Propellant a policy may plan with, kg: none once the satellite has run dry (``exhausted_ns``), even
+        if a residual is left that a planned burn needed more than."""
+        return np.where(self.exhausted_ns >= 0, 0.0, self.propellant_kg)
+
+    @property
     def active(self) -> np.ndarray:
         return self.status == ACTIVE
 
     #: Arrays that change during a run (checkpointed).
-    DYNAMIC = ("state_eci", "mass_kg", "status", "dv_cum_mps", "drag_dv_mps", "n_manoeuvres", "retired_ns")
+    DYNAMIC = ("state_eci", "mass_kg", "status", "dv_cum_mps", "drag_dv_mps", "n_manoeuvres", "retired_ns",
+               "exhausted_ns")
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -108,7 +120,8 @@ class FleetView:
     state_eci : inertial states as navigation gives them (m, m/s).
     osc_nonsingular : osculating nonsingular elements ``(a, ex, ey, i, raan, u)`` (true argument of latitude).
     mean_nonsingular : mean nonsingular elements ``(a, ex, ey, i, raan, alpha)`` (mean argument of latitude).
-    mass_kg, propellant_kg, isp_s, thrust_n, cd_area_m2 : spacecraft.
+    mass_kg, propellant_kg, isp_s, thrust_n, cd_area_m2 : spacecraft; ``propellant_kg`` is what may still be
+        planned with (:attr:`Fleet.usable_propellant_kg`: 0 once a satellite has run dry).
     nominal_mean : each satellite's nominal slot at the epoch (mean elements).
     """
 
@@ -149,6 +162,6 @@ def make_view(fleet: Fleet, t_ns: int, epoch, earth: EarthModel, state_eci: np.n
                      slot=_ro(fleet.slot), status=_ro(fleet.status), state_eci=_ro(state_eci),
                      osc_nonsingular=_ro(osc_nonsingular),
                      mean_nonsingular=_ro(mean_nonsingular),
-                     mass_kg=_ro(fleet.mass_kg), propellant_kg=_ro(fleet.propellant_kg),
+                     mass_kg=_ro(fleet.mass_kg), propellant_kg=_ro(fleet.usable_propellant_kg),
                      isp_s=_ro(fleet.isp_s), thrust_n=_ro(fleet.thrust_n), cd_area_m2=_ro(fleet.cd_area_m2),
                      nominal_mean=_ro(fleet.nominal_mean), extras=dict(extras or {}))

@@ -154,8 +154,10 @@ class Simulation:
 
     # ------------------------------------------------------------------ set-up
     def schedule_initial(self) -> None:
+        """Schedule the first events of a fresh run (and log the satellites that start with an empty tank)."""
         c = self.config
         q = self.state.queue
+        self.executor.mark_empty_tanks(0)
         q.push(Event(0, Priority.SAMPLE, EventKind.SAMPLE))
         if c.check_interval_ns > 0:
             q.push(Event(int(c.first_check_ns), Priority.POLICY_CHECK, EventKind.POLICY_CHECK))

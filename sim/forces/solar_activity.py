@@ -44,6 +44,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from sim.core.constants import DAY_S, JULIAN_YEAR_S
+from sim.core.time import parse_epoch_utc
 
 #: Ap is defined on 0..400 (Bartels' 3-hourly ap scale); daily Ap is a mean of those.
 AP_MAX = 400.0
@@ -51,7 +52,7 @@ AP_MAX = 400.0
 F107A_WINDOW_DAYS = 81
 #: Default cycle: a minimum of F10.7 in December 2019 (the cycle 24/25 minimum announced by the
 #: NASA/NOAA Solar Cycle 25 Prediction Panel, 2020) and an 11-year period.
-DEFAULT_CYCLE_MINIMUM_UTC = "2019-12-01T00:00:00"
+DEFAULT_CYCLE_MINIMUM_UTC = "2019-12-01T00:00:00Z"
 DEFAULT_CYCLE_PERIOD_S = 11.0 * JULIAN_YEAR_S
 #: Shortest accepted period: two F10.7A windows.
 MIN_CYCLE_PERIOD_S = 2.0 * 81 * DAY_S
@@ -349,7 +350,7 @@ class SolarCycleActivity:
     f107_min_sfu: float = DEFAULT_F107_MIN_SFU
     f107_max_sfu: float = DEFAULT_F107_MAX_SFU
     period_s: float = DEFAULT_CYCLE_PERIOD_S
-    minimum_epoch: np.datetime64 = np.datetime64(DEFAULT_CYCLE_MINIMUM_UTC, "ns")
+    minimum_epoch: np.datetime64 = parse_epoch_utc(DEFAULT_CYCLE_MINIMUM_UTC)
     ap_min: float = DEFAULT_AP
     ap_max: float = DEFAULT_AP
 

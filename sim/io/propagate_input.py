@@ -20,16 +20,35 @@ of ``epoch_utc``, held fixed), and the output is in that same frame. Optional sa
 Sun, m^2, >= 0, default the satellite's ``drag_area_m2``); with ``"srp": true`` ``mass_kg`` and one of
 ``srp_area_m2``/``drag_area_m2`` are required.
 
+Bounds (SI; a value outside is refused with the reason, usually a unit mistake): ``epoch_utc`` in UTC with a
+trailing ``Z`` (``+00:00`` also accepted; without it the time zone is a guess); ``duration_s`` up to 100 Julian years
+(the scenario's limit); satellites x output times at most :data:`MAX_OUTPUT_ROWS` (2e7 rows: about 2.4 GB of CSV
+and 3 GB of memory; the message gives the estimate); ``mu_m3ps2``, ``re_m``, ``j2``, ``j3`` .. ``j6``,
+``earth_rotation_radps``, ``mass_kg`` and the areas within their plausible ranges
+(:data:`sim.core.plausible.PLAUSIBLE`); every number a JSON number (``"100"`` is refused). Each state is an Earth
+orbit: altitude from 100 km (:data:`MIN_INPUT_ALTITUDE_M`) to 100,000 km, bound (below the escape speed), not
+radial (``v_eci_mps`` parallel to ``r_eci_m``), and its osculating perigee ``a (1 - e) - Re`` at or above 100 km
+(velocities are in m/s: one in km/s gives a perigee deep inside the Earth). The exponential atmosphere's keys are
+bounded by :func:`sim.forces.atmosphere.make_atmosphere`.
+
 Output CSV header ``id,t_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps``: one row per satellite per output time from 0 to
-``duration_s`` inclusive (the last step may be shorter).
+``duration_s`` inclusive (the last step may be shorter), satellite after satellite. Surface stop: a satellite whose
+altitude (above the sphere or the ellipsoid of ``earth_shape``) falls below 100 km (:data:`MIN_INPUT_ALTITUDE_M`,
+the re-entry altitude) is stopped there rather than propagated through the Earth: its rows end at the last output
+time above it, and stderr gets one line per re-entered satellite with the time it was found below. The altitude is
+checked after each integration segment, at its output times and its end (segments end at output times, density-fit
+refreshes, and under drag before any satellite decays by more than 2.5 km at its current rate:
+:func:`sim.propagation.fleet.propagate_states`), so a perigee that dips below 100 km between two output times of a
+drag-free propagation is not seen.
 
 Every problem is reported as one line naming the file and the field, e.g.
-``in.json: satellites[2].mass_kg: must be > 0 kg, got -1``.
+``in.json: satellites[2].mass_kg: must be in [0.001, 1e+06] kg, got -1 (chipsats weigh a few grams, the ISS 4.2e5 kg)``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -38,34 +57,49 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.core.constants import DEFAULT_CR, EarthModel
+from sim.core.constants import DEFAULT_CR, JULIAN_YEAR_S, EarthModel
 from sim.core.errors import KeepsimError
+from sim.core.plausible import MAX_ALTITUDE_M, PLAUSIBLE
 from sim.core.time import parse_epoch_utc
 from sim.forces.third_body import check_bodies
 from sim.io.schema.types import REQUIRED, Field, Section
 from sim.io.text import ReadMessages, read_document
 from sim.propagation.numerical import default_tolerance
 
-#: A state below this altitude is rejected as input (it cannot be a satellite), m; and above this one
-#: (beyond the Moon: not an Earth satellite, and a sign of a unit mistake), m.
+#: The re-entry altitude, m: a state or an osculating perigee below it is rejected as input (it cannot be a
+#: satellite), and a satellite that falls below it is stopped there (the surface stop).
 MIN_INPUT_ALTITUDE_M = 100e3
-MAX_INPUT_ALTITUDE_M = 1e9
+#: A state above this altitude is rejected (not an Earth satellite keepsim models; a sign of a unit mistake), m.
+MAX_INPUT_ALTITUDE_M = MAX_ALTITUDE_M
+#: Longest ``duration_s``: the scenario's limit (``duration_days``), s.
+MAX_DURATION_S = 100 * JULIAN_YEAR_S
+#: Most output rows (satellites x output times): about 2.4 GB of CSV and 3 GB of memory (measured: ~130 bytes
+#: of memory per row, the state array and the CSV columns).
+MAX_OUTPUT_ROWS = 20_000_000
+#: Bytes of one CSV row besides the id (measured: 110 to 125 for a LEO state at round-trip precision).
+CSV_ROW_BYTES = 120
+#: A speed below this is taken as a velocity written in km/s, m/s.
+SLOW_SPEED_MPS = 100.0
+#: ``|r x v| <= PARALLEL_SIN |r| |v|``: the velocity is radial, there is no orbit.
+PARALLEL_SIN = 1e-10
 
 F = Field
 #: The keys of the document, of its ``force_model`` object and of each satellite (units from the key names; the
 #: bounds, in SI, are those the readers below check; ``tol`` defaults to :func:`default_tolerance` of the
 #: duration, ``srp_area_m2`` to ``drag_area_m2``, and the drag keys are required only with drag).
 TOP = Section("", "The propagation request.", (
-    F("epoch_utc", "epoch", "Epoch of the states and time origin of the output.", REQUIRED),
-    F("duration_s", "float", "Span of the output.", REQUIRED, gt=0.0),
+    F("epoch_utc", "epoch", "Epoch of the states and time origin of the output (UTC, trailing Z).", REQUIRED),
+    F("duration_s", "float", "Span of the output.", REQUIRED, gt=0.0, le=MAX_DURATION_S,
+      why="100 Julian years, the scenario's limit"),
     F("output_step_s", "float", "Step of the output times.", REQUIRED, gt=0.0),
 ))
 FORCE_MODEL = Section("force_model", "The Earth model and the forces.", (
-    F("mu_m3ps2", "float", "Earth's gravitational parameter.", REQUIRED, gt=0.0),
-    F("re_m", "float", "Earth's equatorial radius.", REQUIRED, ge=1e6, le=1e8),
-    F("j2", "float", "J2 zonal coefficient.", REQUIRED, ge=0.0, le=0.01),
-    *(F(f"j{n}", "float", f"J{n} zonal coefficient.") for n in (3, 4, 5, 6)),
-    F("earth_rotation_radps", "float", "Earth's rotation rate.", REQUIRED, ge=0.0, le=1e-3),
+    F("mu_m3ps2", "float", "Earth's gravitational parameter.", REQUIRED, **PLAUSIBLE["mu_m3ps2"].bounds()),
+    F("re_m", "float", "Earth's equatorial radius.", REQUIRED, **PLAUSIBLE["re_m"].bounds()),
+    F("j2", "float", "J2 zonal coefficient.", REQUIRED, **PLAUSIBLE["j2"].bounds()),
+    *(F(f"j{n}", "float", f"J{n} zonal coefficient.", **PLAUSIBLE["zonal"].bounds()) for n in (3, 4, 5, 6)),
+    F("earth_rotation_radps", "float", "Earth's rotation rate.", REQUIRED,
+      **PLAUSIBLE["earth_rotation_radps"].bounds()),
     F("flattening", "float", "Ellipsoid flattening.", EarthModel().flattening, ge=0.0, le=0.05),
     F("earth_shape", "str", "Altitude above a sphere or the ellipsoid.", "sphere", choices=("sphere", "ellipsoid")),
     F("tol", "float", "Integrator tolerance.", None, ge=1e-16, le=1e-6),
@@ -76,15 +110,18 @@ SATELLITE = Section("satellites", "One satellite.", (
     F("id", "str", "Satellite id, unique in the document.", REQUIRED),
     F("r_eci_m", "floats", "Position in the inertial frame.", REQUIRED, length=3),
     F("v_eci_mps", "floats", "Velocity in the inertial frame.", REQUIRED, length=3),
-    F("mass_kg", "float", "Mass.", 1.0, gt=0.0),
-    F("drag_area_m2", "float", "Cross-section area facing the flow.", 0.0, ge=0.0),
+    F("mass_kg", "float", "Mass.", 1.0, **PLAUSIBLE["mass_kg"].bounds()),
+    F("drag_area_m2", "float", "Cross-section area facing the flow.", 0.0, **PLAUSIBLE["area_m2"].bounds()),
     F("cd", "float", "Drag coefficient.", 0.0, ge=0.0),
     F("cr", "float", "Radiation-pressure coefficient.", DEFAULT_CR, gt=0.0),
-    F("srp_area_m2", "float", "Cross-section area facing the Sun.", None, ge=0.0),
+    F("srp_area_m2", "float", "Cross-section area facing the Sun.", None, **PLAUSIBLE["area_m2"].bounds()),
 ), array=True)
 _TOP_KEYS = {f.key for f in TOP.fields} | {"force_model", "satellites"}
 _FORCE_KEYS = {f.key for f in FORCE_MODEL.fields} | {"drag"}
 _SAT_KEYS = {f.key for f in SATELLITE.fields}
+#: The satellite keys that hold one number, and the JSON types a number may have (``bool`` is not one).
+_SAT_NUMBERS = tuple(f.key for f in SATELLITE.fields if f.kind == "float")
+_NUMBER_TYPES = {int, float}
 #: Keys users are likely to write with another unit, and the unit keepsim expects.
 _UNIT_HINTS = {"duration": "duration_s", "output_step": "output_step_s", "r_eci": "r_eci_m",
                "v_eci": "v_eci_mps", "mass": "mass_kg", "drag_area": "drag_area_m2", "mu": "mu_m3ps2",
@@ -119,11 +156,23 @@ class PropagateJob:
     cr_area_m2: np.ndarray | None = None  # (n,) C_R times the sunlit area, m^2 (zeros without SRP)
 
     def output_times_s(self) -> np.ndarray:
-        n_steps = math.floor(self.duration_s / self.output_step_s + 1e-9)
+        """0, ``output_step_s``, ... and ``duration_s`` (a shorter last step when it is not a multiple), s."""
+        n_steps = self._n_steps()
         t = np.arange(n_steps + 1) * self.output_step_s
-        if self.duration_s - t[-1] > 1e-9 * max(1.0, self.duration_s):
+        if self._short_last_step(n_steps):
             t = np.append(t, self.duration_s)
         return t
+
+    def n_output_times(self) -> int:
+        """``len(self.output_times_s())``, without building the array."""
+        n_steps = self._n_steps()
+        return n_steps + 1 + int(self._short_last_step(n_steps))
+
+    def _n_steps(self) -> int:
+        return math.floor(self.duration_s / self.output_step_s + 1e-9)
+
+    def _short_last_step(self, n_steps: int) -> bool:
+        return self.duration_s - n_steps * self.output_step_s > 1e-9 * max(1.0, self.duration_s)
 
 
 def _unknown(where: str, keys, allowed, src: str) -> None:
@@ -141,7 +190,6 @@ def _number(obj: dict, sec: Section, key: str, where: str, src: str, *, required
     (default: ``f`` has no default), else ``default`` (default: ``f``'s)."""
     f = sec.field_for(key)
     unit = f.unit.label or "dimensionless"
-    lo, lo_open, hi = (f.gt, True, f.le) if f.gt is not None else (f.ge, False, f.le)
     if key not in obj or obj[key] is None:
         if f.default is REQUIRED if required is None else required:
             raise InputError(f"{src}: {where}{key}: missing required field ({unit})")
@@ -155,12 +203,20 @@ def _number(obj: dict, sec: Section, key: str, where: str, src: str, *, required
         val = math.inf
     if not math.isfinite(val):
         raise InputError(f"{src}: {where}{key}: must be finite ({unit}), got {obj[key]!r:.40}")
-    if lo is not None and (val <= lo if lo_open else val < lo):
-        op = ">" if lo_open else ">="
-        raise InputError(f"{src}: {where}{key}: must be {op} {lo:g} {unit}, got {val:g}")
-    if hi is not None and val > hi:
-        raise InputError(f"{src}: {where}{key}: must be <= {hi:g} {unit}, got {val:g}")
+    if not f.admits(val):
+        why = f" ({f.why})" if f.why else ""
+        raise InputError(f"{src}: {where}{key}: {_bounds_text(f, unit)}, got {val:g}{why}")
     return val
+
+
+def _bounds_text(f: Field, unit: str) -> str:
+    """``"must be in [lo, hi] unit"`` (``(`` for an open bound), or ``"must be > lo unit"`` with one bound."""
+    lo = ("(", ">", f.gt) if f.gt is not None else ("[", ">=", f.ge) if f.ge is not None else None
+    hi = (")", "<", f.lt) if f.lt is not None else ("]", "<=", f.le) if f.le is not None else None
+    if lo and hi:
+        return f"must be in {lo[0]}{lo[2]:g}, {hi[2]:g}{hi[0]} {unit}"
+    one = lo or hi
+    return f"must be {one[1]} {one[2]:g} {unit}"
 
 
 def _vector3(obj: dict, sec: Section, key: str, where: str, src: str) -> np.ndarray:
@@ -186,19 +242,9 @@ def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
     if not isinstance(data, dict):
         raise InputError(f"{src}: expected a JSON object at the top level")
     _unknown("", data, _TOP_KEYS, src)
-    if "epoch_utc" not in data:
-        raise InputError(f"{src}: epoch_utc: missing required field (ISO-8601 UTC, e.g. 2024-01-01T00:00:00Z)")
-    try:
-        epoch = parse_epoch_utc(data["epoch_utc"])
-    except ValueError as exc:
-        raise InputError(f"{src}: {exc}") from None
-    if str(epoch)[:4] != data["epoch_utc"].strip()[:4]:  # datetime64[ns] wraps silently outside its span
-        raise InputError(f"{src}: epoch_utc: must be within 1678-2261 (the span of int64 nanoseconds), "
-                         f"got {data['epoch_utc']!r}")
+    epoch = _epoch(data, src)
     duration = _number(data, TOP, "duration_s", "", src)
     step = _number(data, TOP, "output_step_s", "", src)
-    if duration / step > 5e7:
-        raise InputError(f"{src}: output_step_s: {step:g} s gives more than 5e7 output times over {duration:g} s")
     fm = data.get("force_model")
     if not isinstance(fm, dict):
         raise InputError(f"{src}: force_model: missing required object")
@@ -245,10 +291,44 @@ def parse_propagate_input(data: object, src: str = "<input>") -> PropagateJob:
         if fast is None:
             fast = _checked_satellites(sats, earth, need, src, srp)
     ids, states, masses, cdas, cras = fast
-    return PropagateJob(epoch=epoch, duration_s=duration, output_step_s=step, earth=earth,
-                        atmosphere_spec=atmosphere_spec, tol=tol, ids=tuple(ids), state_eci=states,
-                        mass_kg=masses, cd_area_m2=cdas, third_body=third_body, srp=srp,
-                        cr_area_m2=cras if srp else np.zeros(len(ids)))
+    job = PropagateJob(epoch=epoch, duration_s=duration, output_step_s=step, earth=earth,
+                       atmosphere_spec=atmosphere_spec, tol=tol, ids=tuple(ids), state_eci=states,
+                       mass_kg=masses, cd_area_m2=cdas, third_body=third_body, srp=srp,
+                       cr_area_m2=cras if srp else np.zeros(len(ids)))
+    _check_output_size(job, src)
+    return job
+
+
+def _epoch(data: dict, src: str) -> np.datetime64:
+    """``epoch_utc``: an ISO-8601 epoch with its UTC explicit (``Z`` or ``+00:00``, :func:`parse_epoch_utc`), within
+    datetime64[ns]."""
+    example = "ISO-8601 UTC with a trailing Z, e.g. 2024-01-01T00:00:00Z"
+    if "epoch_utc" not in data:
+        raise InputError(f"{src}: epoch_utc: missing required field ({example})")
+    raw = data["epoch_utc"]
+    try:
+        epoch = parse_epoch_utc(raw)
+    except ValueError as exc:
+        raise InputError(f"{src}: {exc}") from None
+    if str(epoch)[:4] != raw.strip()[:4]:  # datetime64[ns] wraps silently outside its span
+        raise InputError(f"{src}: epoch_utc: must be within 1678-2261 (the span of int64 nanoseconds), got {raw!r}")
+    return epoch
+
+
+def _check_output_size(job: PropagateJob, src: str) -> None:
+    """Refuse more than :data:`MAX_OUTPUT_ROWS` output rows, with the estimated CSV size."""
+    ratio = job.duration_s / job.output_step_s  # up to inf for a tiny step: estimate before counting
+    n_times = job.n_output_times() if ratio <= MAX_OUTPUT_ROWS else ratio + 1.0
+    rows = n_times * len(job.ids)
+    if rows <= MAX_OUTPUT_ROWS:
+        return
+    id_bytes = sum(len(i.encode()) + 1 for i in job.ids) / len(job.ids)
+    size_gb = rows * (CSV_ROW_BYTES + id_bytes) / 1e9
+    sats = f"{len(job.ids)} satellite" + ("s" if len(job.ids) > 1 else "")
+    raise InputError(f"{src}: output_step_s: {sats} x {n_times:.4g} output times "
+                     f"= {rows:.3g} rows (a CSV of about {size_gb:.3g} GB) is above the bound of "
+                     f"{MAX_OUTPUT_ROWS:.3g} rows; use a longer output_step_s, a shorter duration_s or fewer "
+                     "satellites")
 
 
 def _fast_satellites(sats: list, earth: EarthModel, need_drag: bool, srp: bool = False):
@@ -257,7 +337,7 @@ def _fast_satellites(sats: list, earth: EarthModel, need_drag: bool, srp: bool =
                        for s in sats):
         return None
     try:
-        if not all(type(s) is dict and s.keys() <= _SAT_KEYS for s in sats):
+        if not all(type(s) is dict and s.keys() <= _SAT_KEYS for s in sats) or not _plain_numbers(sats):
             return None
         ids = [s["id"] for s in sats]
         if not all(type(i) is str and i for i in ids) or len(set(ids)) != len(ids):
@@ -274,24 +354,61 @@ def _fast_satellites(sats: list, earth: EarthModel, need_drag: bool, srp: bool =
             cd = np.array([s.get("cd", 0.0) for s in sats], dtype=float)
         cr = np.array([s.get("cr", DEFAULT_CR) for s in sats], dtype=float)
         srp_area = np.array([s.get("srp_area_m2", s.get("drag_area_m2", 0.0)) for s in sats], dtype=float)
-        if any(type(x) is bool for s in sats for x in (s.get("cr"), s.get("srp_area_m2"))):
-            return None
     except (KeyError, TypeError, ValueError, OverflowError):
         return None
     if r.shape != (len(sats), 3) or v.shape != (len(sats), 3):
         return None
-    if any(type(x) is bool for s in sats for x in (*s["r_eci_m"], *s["v_eci_mps"])):
+    if not np.all(np.isfinite(np.concatenate([r.ravel(), v.ravel()]))):
         return None
-    allv = np.concatenate([r.ravel(), v.ravel(), mass, area, cd, cr, srp_area])
-    if (not np.all(np.isfinite(allv)) or np.any(mass <= 0) or np.any(area < 0) or np.any(cd < 0)
-            or np.any(cr <= 0) or np.any(srp_area < 0)):
+    columns = {"mass_kg": mass, "drag_area_m2": area, "cd": cd, "cr": cr, "srp_area_m2": srp_area}
+    if not all(_admitted(SATELLITE.field_for(key), x) for key, x in columns.items()):
         return None
-    rn = np.linalg.norm(r, axis=1)
-    if np.any(rn - earth.re_m < MIN_INPUT_ALTITUDE_M) or not np.all(rn - earth.re_m <= MAX_INPUT_ALTITUDE_M):
-        return None
-    if np.any(0.5 * np.einsum("ij,ij->i", v, v) - earth.mu_m3ps2 / rn >= 0):
+    orbit = _Orbit(r, v, earth)
+    alt = orbit.altitude_m
+    if (np.any(alt < MIN_INPUT_ALTITUDE_M) or not np.all(alt <= MAX_INPUT_ALTITUDE_M) or np.any(orbit.energy_m2ps2 >= 0)
+            or np.any(orbit.radial()) or np.any(orbit.perigee_altitude_m() < MIN_INPUT_ALTITUDE_M)):
         return None
     return ids, np.concatenate([r, v], axis=1), mass, area * cd, cr * srp_area
+
+
+def _admitted(f: Field, x: np.ndarray) -> bool:
+    """Every element of ``x`` finite and within ``f``'s bounds (the bounds are an interval: its ends suffice)."""
+    return bool(np.all(np.isfinite(x))) and f.admits(float(x.min())) and f.admits(float(x.max()))
+
+
+def _plain_numbers(sats: list) -> bool:
+    """Whether every number of every satellite, each element of ``r_eci_m`` and ``v_eci_mps`` included, is a JSON
+    number (not a string, a boolean, a list or null): else the field-by-field path names the field."""
+    vectors = itertools.chain.from_iterable(s[k] for s in sats for k in ("r_eci_m", "v_eci_mps"))
+    scalars = (s[k] for k in _SAT_NUMBERS for s in sats if k in s)
+    try:
+        types = set(map(type, vectors)) | set(map(type, scalars))
+    except (KeyError, TypeError):  # a vector missing or not a list: the field path says which
+        return False
+    return types <= _NUMBER_TYPES
+
+
+class _Orbit:
+    """The osculating orbit of states ``r_eci_m``, ``v_eci_mps`` ((n, 3) or (3,), m and m/s): what the input checks
+    need (altitude, specific energy, angular momentum, perigee)."""
+
+    def __init__(self, r_eci_m: np.ndarray, v_eci_mps: np.ndarray, earth: EarthModel) -> None:
+        self.earth = earth
+        self.r_m = np.linalg.norm(r_eci_m, axis=-1)
+        self.speed_mps = np.linalg.norm(v_eci_mps, axis=-1)
+        self.h_m2ps = np.linalg.norm(np.cross(r_eci_m, v_eci_mps), axis=-1)
+        self.altitude_m = self.r_m - earth.re_m
+        self.energy_m2ps2 = 0.5 * self.speed_mps ** 2 - earth.mu_m3ps2 / self.r_m
+
+    def radial(self) -> np.ndarray:
+        """Velocity parallel to the position (zero angular momentum, a non-zero speed)."""
+        return (self.h_m2ps <= PARALLEL_SIN * self.r_m * self.speed_mps) & (self.speed_mps > 0)
+
+    def perigee_altitude_m(self) -> np.ndarray:
+        """``a (1 - e) - Re``, written ``h^2 / (mu (1 + e)) - Re`` (no cancellation near e = 1), m; bound orbits."""
+        mu = self.earth.mu_m3ps2
+        e = np.sqrt(np.maximum(0.0, 1.0 + 2.0 * self.energy_m2ps2 * self.h_m2ps ** 2 / mu ** 2))
+        return self.h_m2ps ** 2 / (mu * (1.0 + e)) - self.earth.re_m
 
 
 def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str, srp: bool = False):
@@ -310,17 +427,7 @@ def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str
             raise InputError(f"{src}: {where}id: duplicate satellite id {sid!r}")
         r = _vector3(sat, SATELLITE, "r_eci_m", where, src)
         v = _vector3(sat, SATELLITE, "v_eci_mps", where, src)
-        alt = np.linalg.norm(r) - earth.re_m
-        if alt < MIN_INPUT_ALTITUDE_M:
-            raise InputError(f"{src}: {where}r_eci_m: altitude {alt / 1e3:.1f} km is below "
-                             f"{MIN_INPUT_ALTITUDE_M / 1e3:.0f} km (positions are in metres)")
-        if not alt <= MAX_INPUT_ALTITUDE_M:
-            raise InputError(f"{src}: {where}r_eci_m: altitude {alt / 1e3:.6g} km is above "
-                             f"{MAX_INPUT_ALTITUDE_M / 1e3:.0f} km (positions are in metres)")
-        speed = np.linalg.norm(v)
-        if speed * speed / 2 - earth.mu_m3ps2 / np.linalg.norm(r) >= 0:
-            raise InputError(f"{src}: {where}v_eci_mps: speed {speed:.6g} m/s is not bound (escape); "
-                             "velocities are in m/s")
+        _check_orbit(_Orbit(r, v, earth), f"{src}: {where}")
         need = need_drag
         mass = _number(sat, SATELLITE, "mass_kg", where, src, required=need or srp)
         area = _number(sat, SATELLITE, "drag_area_m2", where, src, required=need)
@@ -338,6 +445,27 @@ def _checked_satellites(sats: list, earth: EarthModel, need_drag: bool, src: str
     return ids, np.array(states), np.array(masses), np.array(cdas), np.array(cras)
 
 
+def _check_orbit(orbit: _Orbit, where: str) -> None:
+    """One satellite's state (``where``: ``"in.json: satellites[k]."``): altitude, bound, not radial, perigee."""
+    alt, speed = float(orbit.altitude_m), float(orbit.speed_mps)
+    if alt < MIN_INPUT_ALTITUDE_M:
+        raise InputError(f"{where}r_eci_m: altitude {alt / 1e3:.1f} km is below "
+                         f"{MIN_INPUT_ALTITUDE_M / 1e3:.0f} km (positions are in metres)")
+    if not alt <= MAX_INPUT_ALTITUDE_M:
+        raise InputError(f"{where}r_eci_m: altitude {alt / 1e3:.6g} km is above "
+                         f"{MAX_INPUT_ALTITUDE_M / 1e3:.0f} km (positions are in metres)")
+    if orbit.energy_m2ps2 >= 0:
+        raise InputError(f"{where}v_eci_mps: speed {speed:.6g} m/s is not bound (escape); velocities are in m/s")
+    slow = speed < SLOW_SPEED_MPS
+    if orbit.radial() and not slow:
+        raise InputError(f"{where}v_eci_mps: parallel to r_eci_m: zero angular momentum (a fall, not an orbit)")
+    perigee = float(orbit.perigee_altitude_m())
+    if perigee < MIN_INPUT_ALTITUDE_M:
+        hint = f"; velocities are in m/s, this speed is {speed:.4g} m/s (km/s?)" if slow else ""
+        raise InputError(f"{where}v_eci_mps: the orbit's perigee altitude {perigee / 1e3:.1f} km is below "
+                         f"{MIN_INPUT_ALTITUDE_M / 1e3:.0f} km, the re-entry altitude{hint}")
+
+
 def load_propagate_input(path: str | Path) -> PropagateJob:
     """Read and validate a ``keepsim propagate`` JSON file."""
 
@@ -352,20 +480,23 @@ def _float_column(values: np.ndarray):
     return pa.Array.from_buffers(pa.float64(), arr.size, [None, pa.py_buffer(arr)])
 
 
-def _string_column(labels, repeats: int):
-    """Each label repeated ``repeats`` times, built from buffers (``pa.array`` on str would import pandas)."""
+def _string_column(labels, repeats: np.ndarray):
+    """Label ``i`` repeated ``repeats[i]`` times, built from buffers (``pa.array`` on str would import pandas)."""
     import pyarrow as pa
 
     enc = [str(x).encode() for x in labels]
     lengths = np.repeat(np.array([len(b) for b in enc], dtype=np.int64), repeats)
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-    data = b"".join(b * repeats for b in enc)
+    data = b"".join(b * int(r) for b, r in zip(enc, repeats, strict=True))
     return pa.Array.from_buffers(pa.large_string(), lengths.size, [None, pa.py_buffer(offsets), pa.py_buffer(data)])
 
 
-def write_states_csv(path: str | Path, ids, t_s: np.ndarray, state_eci: np.ndarray) -> None:
+def write_states_csv(path: str | Path, ids, t_s: np.ndarray, state_eci: np.ndarray,
+                     n_rows: np.ndarray | None = None) -> None:
     """Write ``id,t_s,x_m,...`` rows (satellite-major) with round-trip float precision.
 
+    ``state_eci`` is (n, k, 6) at ``t_s`` (k,); ``n_rows`` (n,), if given, the number of leading output times
+    written for each satellite (the surface stop ends a re-entered satellite's rows), else all ``k``.
     The file is written under a temporary name and renamed when complete: a failed write (full disk)
     leaves no partial CSV behind, and raises the ``OSError``.
     """
@@ -374,8 +505,14 @@ def write_states_csv(path: str | Path, ids, t_s: np.ndarray, state_eci: np.ndarr
 
     n, k, _ = state_eci.shape
     names = ["id", "t_s", "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps"]
-    cols = [_string_column(ids, k), _float_column(np.tile(t_s, n))]
-    cols += [_float_column(state_eci[:, :, c].reshape(-1)) for c in range(6)]
+    if n_rows is None or np.all(n_rows == k):
+        repeats, t_col = np.full(n, k), np.tile(t_s, n)
+        columns = [state_eci[:, :, c].reshape(-1) for c in range(6)]
+    else:
+        kept = np.arange(k) < np.asarray(n_rows)[:, None]  # (n, k)
+        repeats, t_col = kept.sum(axis=1), np.broadcast_to(t_s, (n, k))[kept]
+        columns = [state_eci[:, :, c][kept] for c in range(6)]
+    cols = [_string_column(ids, repeats), _float_column(t_col)] + [_float_column(x) for x in columns]
     table = pa.Table.from_arrays(cols, names=names)
     plain = not any(("," in s or '"' in s or "\n" in s) for s in map(str, ids))
     path = Path(path)

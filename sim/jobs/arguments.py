@@ -119,7 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scenario with a keeping policy and write its tables",
                        description="Run SCENARIO.toml (or resume an interrupted run) and write summary.json, "
-                                   "samples/manoeuvres/events Parquet tables and the resolved scenario to DIR.")
+                                   "samples/manoeuvres/events Parquet tables and the resolved scenario to DIR. "
+                                   "The output size is printed first; a run of more than 2e9 sample rows, or "
+                                   "too large for DIR's free space or the machine's memory, is refused.")
     p.add_argument("scenario", nargs="?", help="scenario TOML file (see README: scenario format)")
     p.add_argument("--out", help="output directory")
     p.add_argument("--years", type=float, help="override the scenario duration, years")

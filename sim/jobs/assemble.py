@@ -9,6 +9,7 @@ flown satellites only, so keeping policies see them as deviations from their slo
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,10 +18,10 @@ from constellations.sso import frozen_eccentricity, sun_synchronous_inclination_
 from constellations.walker import walker
 from sim.core.constants import EarthModel
 from sim.core.errors import ScenarioError
+from sim.core.plausible import MIN_ALTITUDE_M
 from sim.core.time import NS_PER_S as NS
 from sim.engine import EngineConfig, Fault, Fleet
 from sim.forces.atmosphere import atmosphere_from_settings
-from sim.io.schema.checks import MIN_ALTITUDE_M
 from sim.kernels.elements import (
     keplerian_to_nonsingular,
     mean_from_true,
@@ -110,6 +111,26 @@ def _explicit_state(sat, earth: EarthModel) -> tuple[np.ndarray, np.ndarray]:
     return cartesian_to_mean(state, earth), state
 
 
+def _fold_inclination(elements: np.ndarray) -> np.ndarray:
+    """Mean nonsingular elements (n, 6) with an inclination below 0 or above pi brought back into [0, pi].
+
+    A seeded inclination error can tilt an equatorial (i = 0) or retrograde equatorial (i = pi) orbit's normal past
+    the pole of the equator. The plane of inclination ``-i`` (or ``2 pi - i``) is the plane of inclination ``i``
+    (or ``2 pi - i``) seen from its other node: the node turns by pi, and so do the argument of latitude and the
+    eccentricity vector, both measured from the node. The satellite's position and velocity are unchanged, so the
+    outcome no longer depends on the seed.
+    """
+    out = np.array(elements, dtype=float)
+    below, above = out[:, 3] < 0.0, out[:, 3] > np.pi
+    out[below, 3] = -out[below, 3]
+    out[above, 3] = 2.0 * np.pi - out[above, 3]
+    turn = below | above
+    out[turn, 1:3] = -out[turn, 1:3]
+    out[turn, 4] = np.mod(out[turn, 4] + np.pi, 2.0 * np.pi)
+    out[turn, 5] = np.mod(out[turn, 5] + np.pi, 2.0 * np.pi)
+    return out
+
+
 def _check_injection(nominal: np.ndarray, bias: np.ndarray, bias_from: np.ndarray, flown: np.ndarray,
                      sig: np.ndarray, ids, where, earth: EarthModel, source: str) -> None:
     """Refuse injection biases and seeded injection errors that leave the mean elements' domain.
@@ -118,7 +139,8 @@ def _check_injection(nominal: np.ndarray, bias: np.ndarray, bias_from: np.ndarra
     perigee altitude ``a (1 - e) - Re`` below ``MIN_ALTITUDE_M`` (150 km), the eccentricity to the near-circular
     limit (``MAX_ECCENTRICITY``, 0.1) or the inclination outside [0, 180] deg is refused, naming the bias key of
     the table that set it (``bias_from``). Then the flown elements, with the seeded errors: a > Re, e < 0.1,
-    0 <= i <= pi, naming the ``injection_sigma_*`` key. ``nominal``, ``flown``: (n, 6) mean nonsingular elements;
+    naming the ``injection_sigma_*`` key (an inclination error past 0 or 180 deg is folded back by
+    :func:`_fold_inclination`, whatever the seed). ``nominal``, ``flown``: (n, 6) mean nonsingular elements;
     ``bias``: (n, 6) in the columns of :data:`sim.kernels.injection.BIAS_KEYS`;
     ``sig``: (n, 5) sigmas (a, e, i, raan, u).
     """
@@ -151,9 +173,7 @@ def _check_injection(nominal: np.ndarray, bias: np.ndarray, bias_from: np.ndarra
                                  f"{what(k)}; reduce it"])
     tests = (("injection_sigma_a_m", sig[:, 0] > 0, flown[:, 0] <= earth.re_m, "a semi-major axis below Re"),
              ("injection_sigma_e", sig[:, 1] > 0, np.hypot(flown[:, 1], flown[:, 2]) >= MAX_ECCENTRICITY,
-              f"an eccentricity >= {MAX_ECCENTRICITY:g} (keepsim's near-circular theory)"),
-             ("injection_sigma_i_deg", sig[:, 2] > 0, (flown[:, 3] < 0) | (flown[:, 3] > np.pi),
-              "an inclination outside [0, 180] deg"))
+              f"an eccentricity >= {MAX_ECCENTRICITY:g} (keepsim's near-circular theory)"))
     for key, active, bad, what in tests:
         hit = np.flatnonzero(active & bad)
         if hit.size:
@@ -183,9 +203,10 @@ def build_setup(scenario, duration_s: float | None = None, seed: int | None = No
         craft += [shell.spacecraft] * len(sid)
         where += [f"shells[{k}]"] * len(sid)
         shell_of += [k] * len(sid)
-    explicit_states = {}
+    explicit_states = {}  # position in the fleet -> the state as given
     for j, sat in enumerate(scenario.satellites):
         mean, state = _explicit_state(sat, earth)
+        explicit_states[len(ids)] = state
         ids.append(sat.id)
         nominal.append(mean[None])
         groups.append(sat.id)
@@ -194,11 +215,10 @@ def build_setup(scenario, duration_s: float | None = None, seed: int | None = No
         craft.append(sat.spacecraft)
         where.append(f"satellites[{j}]")
         shell_of.append(-1)
-        explicit_states[sat.id] = state
     if not ids:
         raise ScenarioError([f"{scenario.source_path}: scenario has no satellites (add [[shells]] or [[satellites]])"])
     if len(set(ids)) != len(ids):
-        dup = sorted({i for i in ids if ids.count(i) > 1})[0]
+        dup = min(i for i, count in Counter(ids).items() if count > 1)
         tables = [where[k] for k, i in enumerate(ids) if i == dup]
         sat = next((t for t in tables if t.startswith("satellites")), None)
         field = f"{sat}.id" if sat else f"{tables[-1]}.id_prefix"
@@ -231,10 +251,10 @@ def build_setup(scenario, duration_s: float | None = None, seed: int | None = No
     flown[:, 3] += sig[:, 2] * noise[:, 3]
     flown[:, 4] += sig[:, 3] * noise[:, 4]
     flown[:, 5] += sig[:, 4] * noise[:, 5]
+    flown = _fold_inclination(flown)
     _check_injection(nominal, bias, bias_from, flown, sig, ids, where, earth, scenario.source_path)
     states = mean_to_cartesian(flown, earth)
-    for sid, st in explicit_states.items():
-        k = ids.index(sid)
+    for k, st in explicit_states.items():
         if not np.any(sig[k]) and not np.any(offset[k]):  # flown exactly as given
             states[k] = st
     if not np.all(np.isfinite(states)):

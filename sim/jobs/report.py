@@ -1,5 +1,6 @@
 """How a run's ``summary.json`` is printed: the per-satellite table and the totals line (``keepsim run``,
-``keepsim demo``)."""
+``keepsim demo``), and after them how many satellites ran out of propellant or re-entered (each one's row
+ends with the day it happened)."""
 
 from __future__ import annotations
 
@@ -33,8 +34,33 @@ def summary_lines(summary: dict) -> list[str]:
              f"{'satellite':<{width}}" + "".join(f"{h:>{w}}" for _, h, w, _ in cols)]
     for s in sats:
         lines.append(f"{s['id']:<{width}}" + "".join(f"{cell(s.get(k), f):>{w}}" for k, _, w, f in cols)
-                     + ("  reentered" if s.get("reentered") else ""))
+                     + "".join(f"  {note}" for note in fate_notes(s)))
     lines.append(f"total dv {cell(t['dv_total_mps'], '.3f')} m/s, {cell(t['dv_per_sat_per_year_mps'], '.3f')} "
                  f"m/s per satellite per year ({cell(t.get('dv_corrected_per_sat_per_year_mps'), '.3f')} corrected "
                  f"for the change of the orbit over the run), {t['n_manoeuvres']} manoeuvres")
+    lines += [line for line in (_count_line(t, "n_propellant_exhausted", "ran out of propellant (free drift "
+                                            "afterwards, not kept by the policy)"),
+                                _count_line(t, "n_reentered", "re-entered (box statistics over the time alive, the "
+                                            "fall counted outside the box)")) if line]
     return lines
+
+
+def fate_notes(sat: dict) -> list[str]:
+    """What happened to a satellite beyond keeping (after its row): it ran dry (and drifted), it re-entered.
+
+    A summary written before these keys existed says only ``reentered`` (True or False).
+    """
+    notes = []
+    if sat.get("propellant_exhausted"):
+        notes.append(f"ran dry day {cell(sat.get('propellant_exhausted_day'), '.2f')}, "
+                     f"free drift {cell(sat.get('free_drift_days'), '.2f')} d")
+    if sat.get("reentered"):
+        day = sat.get("reentered_day")
+        notes.append("reentered" if day is None else f"reentered day {day:.2f}")
+    return notes
+
+
+def _count_line(totals: dict, key: str, what: str) -> str | None:
+    """``"<n> satellite(s) <what>"`` when the totals count some, else None."""
+    n = int(totals.get(key) or 0)
+    return f"{n} satellite{'s' if n != 1 else ''} {what}" if n else None

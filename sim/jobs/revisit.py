@@ -23,6 +23,17 @@ Times are seconds from the case epoch, at which the Earth-fixed and inertial fra
     [planner] (optional)   lead_angle_deg (90), iterations (1)
 
 Bad input raises :class:`sim.core.errors.ScenarioError` with one ``file:line: field: message (unit)`` per problem.
+Every number is bounded, so that a unit mistake is refused before any work rather than planned: the Earth model,
+mass, thrust and Isp by their plausible ranges (:data:`sim.core.plausible.PLAUSIBLE`; mu in km^3/s^2 or Re in km
+is refused, the reason in the message), the orbit from a perigee of
+150 km to an altitude of 100,000 km (the scenario's :data:`~sim.core.plausible.MIN_ALTITUDE_M` and
+:data:`~sim.core.plausible.MAX_ALTITUDE_M`), the thrust acceleration F / m to 100 m/s^2 (beyond it the burn
+shrinks toward the time resolution of the planner's integration: 1e12 N on 2 t burns for a microsecond) and
+``revolutions`` to 50. The work of any accepted case is then bounded too: the planner's mean-element time table
+holds at most 500 samples a period (:data:`policies.plane_rotation.time.SAMPLES_PER_PERIOD`) over
+``revolutions + 1.5`` periods, fewer than 30,000 samples (a few MB); the closest-approach search has at most 902
+outputs (:func:`search_grid_s`); every integration (the planner's coast and burns, the flight to switch-on and on
+to the encounter) spans at most about ``revolutions + 1.5`` orbits.
 """
 
 from __future__ import annotations
@@ -39,6 +50,7 @@ from scipy.optimize import minimize_scalar
 from policies.plane_rotation import PlannerOptions, RevisitProblem, impulsive_optimum, plan_revisit
 from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS, G0_MPS2, EarthModel
 from sim.core.errors import KeepsimError, PlanError, ScenarioError
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_ALTITUDE_M, PLAUSIBLE
 from sim.core.time import parse_epoch_utc
 from sim.io.schema.types import REQUIRED, Field, Section
 from sim.io.text import ReadMessages, parse_text, read_text
@@ -48,8 +60,11 @@ from sim.kernels.elements import cartesian_to_keplerian, nonsingular_to_cartesia
 from sim.kernels.frames import eci_to_ecef
 from sim.propagation.fleet import ConstantThrust, ForceModel, propagate_states
 
-#: Lowest accepted altitude of the circular orbit, km.
-MIN_ALTITUDE_KM = 100.0
+#: Highest accepted thrust acceleration F / m at switch-on, m/s^2 (:data:`sim.core.plausible.PLAUSIBLE`), and why.
+MAX_THRUST_ACCELERATION_MPS2 = PLAUSIBLE["thrust_acceleration_mps2"].hi
+THRUST_ACCELERATION_WHY = ("a plane-rotation burn lasts a fraction of an orbit; beyond 10 g, more than any spacecraft "
+                           "engine gives its vehicle, it shortens toward the time resolution of the planner's "
+                           "integration: 1e12 N on 2 t would burn for a microsecond")
 #: Output spacing of the closest-approach search, s, and its half-width about the planned encounter, s.
 SEARCH_STEP_S = 2.0
 SEARCH_HALF_WIDTH_S = 900.0
@@ -60,16 +75,16 @@ SECTIONS: tuple[Section, ...] = (
     Section("satellite", "The satellite at the epoch and its thruster.", (
         F("epoch_utc", "epoch", "Epoch of the state (ISO-8601 UTC); Earth-fixed and inertial frames coincide then.",
           REQUIRED),
-        F("a_km", "float", "Semi-major axis.", REQUIRED, le=1e5),
+        F("a_km", "float", "Semi-major axis (perigee a (1 - e) - re from 150 km, a - re up to 100,000 km).", REQUIRED),
         F("e", "float", "Eccentricity (near-circular orbits).", REQUIRED, ge=0.0, le=0.05),
         F("i_deg", "float", "Inclination.", REQUIRED, ge=0.0, le=180.0),
         F("raan_deg", "float", "Right ascension of the ascending node.", REQUIRED, ge=-360.0, le=360.0),
         F("u_deg", "float", "Argument of latitude.", REQUIRED, ge=-360.0, le=360.0),
         F("argp_deg", "float", "Argument of perigee.", 0.0, ge=-360.0, le=360.0),
-        F("mass_kg", "float", "Wet mass.", REQUIRED, ge=1e-9),
-        F("thrust_n", "float", "Thrust.", REQUIRED, ge=1e-9),
-        F("isp_s", "float", "Specific impulse (at most 1e5 s, beyond any electric thruster flown or planned).",
-          REQUIRED, ge=1e-9, le=1e5),
+        F("mass_kg", "float", "Wet mass.", REQUIRED, **PLAUSIBLE["mass_kg"].bounds()),
+        F("thrust_n", "float", "Thrust (thrust / mass at most 100 m/s^2).", REQUIRED, gt=0.0,
+          **PLAUSIBLE["thrust_n"].bounds()),
+        F("isp_s", "float", "Specific impulse.", REQUIRED, gt=0.0, **PLAUSIBLE["isp_s"].bounds()),
     ), required=True),
     Section("target", "The ground point and the pass that flies over it.", (
         F("lat_deg", "float", "Geocentric latitude.", REQUIRED, ge=-90.0, le=90.0),
@@ -78,10 +93,11 @@ SECTIONS: tuple[Section, ...] = (
         F("pass", "str", "Crossing of the target latitude.", "auto", choices=("auto", "ascending", "descending")),
     ), required=True),
     Section("model", "The Earth model.", (
-        F("mu_m3ps2", "float", "Gravitational parameter.", EARTH_MU_M3PS2, ge=1e-9),
-        F("re_m", "float", "Equatorial radius.", EARTH_RE_M, ge=1e-9),
-        F("j2", "float", "J2 coefficient.", EARTH_J2, ge=0.0, le=0.01),
-        F("earth_rotation_radps", "float", "Rotation rate.", EARTH_ROTATION_RADPS, ge=0.0, le=1e-3),
+        F("mu_m3ps2", "float", "Gravitational parameter.", EARTH_MU_M3PS2, **PLAUSIBLE["mu_m3ps2"].bounds()),
+        F("re_m", "float", "Equatorial radius.", EARTH_RE_M, **PLAUSIBLE["re_m"].bounds()),
+        F("j2", "float", "J2 coefficient.", EARTH_J2, **PLAUSIBLE["j2"].bounds()),
+        F("earth_rotation_radps", "float", "Rotation rate.", EARTH_ROTATION_RADPS,
+          **PLAUSIBLE["earth_rotation_radps"].bounds()),
     )),
     Section("planner", "Options of the planner.", (
         F("lead_angle_deg", "float", "First switch-on before the encounter.", 90.0, ge=1.0, le=359.0),
@@ -108,12 +124,22 @@ class RevisitCase(RevisitProblem):
         return EarthModel(mu_m3ps2=self.mu_m3ps2, re_m=self.re_m, j2=self.j2, rotation_radps=self.earth_rotation_radps)
 
 
+def _num(x: float) -> str:
+    """A bound as written (``0.0``, ``0.01``, ``6378137.0``), in exponent form when that is long (``3.9e+14``)."""
+    text = repr(x)
+    return text if len(text) <= 10 else f"{x:.6g}"
+
+
 def _bound_text(f: Field) -> str:
-    lo, hi, unit = f.ge, f.le, f.unit.label
-    u = f" ({unit})" if unit else ""
-    if lo is not None and hi is not None:
-        return f"must be in [{lo}, {hi}]{u}"
-    return f"must be >= {lo}{u}" if lo is not None else f"must be <= {hi}{u}"
+    """``"must be in [lo, hi] (unit)"`` (``(`` for an open bound) or ``"must be >= lo (unit)"``, then the reason of
+    the range (``f.why``) is added by the caller."""
+    lo = ("(", ">", f.gt) if f.gt is not None else ("[", ">=", f.ge) if f.ge is not None else None
+    hi = (")", "<", f.lt) if f.lt is not None else ("]", "<=", f.le) if f.le is not None else None
+    u = f" ({f.unit.label})" if f.unit.label else ""
+    if lo and hi:
+        return f"must be in {lo[0]}{_num(lo[2])}, {_num(hi[2])}{hi[0]}{u}"
+    one = lo or hi
+    return f"must be {one[1]} {_num(one[2])}{u}"
 
 
 def _finite(x) -> bool:
@@ -139,9 +165,37 @@ def _value(f: Field, raw) -> tuple[object, str | None]:
     if isinstance(raw, bool) or not ok_type or not _finite(raw):
         unit = f" ({f.unit.label})" if f.unit.label else ""
         return None, f"must be a finite {'integer' if f.kind == 'int' else 'number'}{unit}, got {raw!r}"
-    if (f.ge is not None and raw < f.ge) or (f.le is not None and raw > f.le):
-        return None, f"{_bound_text(f)}, got {raw}"
+    if not f.admits(raw):
+        return None, f"{_bound_text(f)}, got {raw}" + (f" ({f.why})" if f.why else "")
     return raw, None
+
+
+def _number(x) -> bool:
+    """A value that passed its field's check (a bad one is None)."""
+    return isinstance(x, float | int)
+
+
+def _altitude_problems(a_km, e, re_m: float) -> list[str]:
+    """The orbit against the plausible altitudes: perigee ``a (1 - e) - re`` from :data:`MIN_ALTITUDE_M`, ``a - re``
+    up to :data:`MAX_ALTITUDE_M` (the scenario's checks, :mod:`sim.io.schema.checks`)."""
+    if not _number(a_km):
+        return []
+    why, a_m, out = PLAUSIBLE["altitude_m"].why, a_km * 1e3, []
+    if _number(e) and a_m * (1.0 - e) - re_m < MIN_ALTITUDE_M:
+        hp_km = (a_m * (1.0 - e) - re_m) / 1e3
+        out.append(f"perigee altitude a (1 - e) - re must be >= {MIN_ALTITUDE_M / 1e3:g} km, got {hp_km:.6g} km "
+                   f"({why})")
+    if a_m - re_m > MAX_ALTITUDE_M:
+        out.append(f"altitude a - re must be <= {MAX_ALTITUDE_M / 1e3:g} km, got {(a_m - re_m) / 1e3:.6g} km ({why})")
+    return out
+
+
+def _acceleration_problem(thrust_n, mass_kg) -> str | None:
+    """The thrust acceleration at switch-on against :data:`MAX_THRUST_ACCELERATION_MPS2`, or None."""
+    if not (_number(thrust_n) and _number(mass_kg)) or thrust_n / mass_kg <= MAX_THRUST_ACCELERATION_MPS2:
+        return None
+    return (f"thrust / mass must be <= {MAX_THRUST_ACCELERATION_MPS2:g} m/s^2, got {thrust_n / mass_kg:.6g} m/s^2 "
+            f"({THRUST_ACCELERATION_WHY})")
 
 
 def load_case(path: str | Path) -> RevisitCase:
@@ -182,10 +236,12 @@ def load_case(path: str | Path) -> RevisitCase:
                 bad((sec.name, f.key), problem)
     re_m = v["model.re_m"] if v["model.re_m"] is not None else EARTH_RE_M
     a_km = v["satellite.a_km"]
-    if isinstance(a_km, float | int) and a_km * 1e3 - re_m < MIN_ALTITUDE_KM * 1e3:
-        bad(("satellite", "a_km"), f"altitude a - re must be >= {MIN_ALTITUDE_KM} km (km), got a = {a_km}")
+    for problem in _altitude_problems(a_km, v["satellite.e"], re_m):
+        bad(("satellite", "a_km"), problem)
+    if (problem := _acceleration_problem(v["satellite.thrust_n"], v["satellite.mass_kg"])) is not None:
+        bad(("satellite", "thrust_n"), problem)
     inc, lat = v["satellite.i_deg"], v["target.lat_deg"]
-    if isinstance(inc, float | int) and isinstance(lat, float | int):
+    if _number(inc) and _number(lat):
         if abs(math.sin(math.radians(lat))) > math.sin(math.radians(inc)) + 1e-12:
             bad(("target", "lat_deg"), f"the orbit (i = {inc} deg) never reaches |latitude| {abs(lat)} (deg)")
     if errors:
@@ -221,6 +277,13 @@ def central_angle_rad(r_eci_m: np.ndarray, t_s, target_ecef: np.ndarray, rotatio
     return np.arctan2(s, c)
 
 
+def search_grid_s(t_off_s: float, t_encounter_s: float) -> np.ndarray:
+    """Output times of the closest-approach search, s: every ``SEARCH_STEP_S`` within ``SEARCH_HALF_WIDTH_S`` of
+    the planned encounter, after cut-off; at most ``2 * 900 / 2 + 2 = 902`` points whatever the case."""
+    lo = max(t_off_s, t_encounter_s - SEARCH_HALF_WIDTH_S)
+    return np.arange(lo, t_encounter_s + SEARCH_HALF_WIDTH_S + SEARCH_STEP_S, SEARCH_STEP_S)
+
+
 def fly_plan(case: RevisitCase, t_on_s: float, t_off_s: float, sign: int, t_encounter_s: float) -> dict:
     """Execute one burn in the J2 propagator and measure it (see the module docstring).
 
@@ -236,9 +299,7 @@ def fly_plan(case: RevisitCase, t_on_s: float, t_off_s: float, sign: int, t_enco
     if tr.status[0] != 0:
         raise KeepsimError(f"{case.source}: the burn propagation failed numerically (status {tr.status[0]})")
     s_off, m_off = tr.state_eci[:, -1], float(tr.mass_kg[0, -1])
-    lo = max(t_off_s, t_encounter_s - SEARCH_HALF_WIDTH_S)
-    grid = np.arange(lo, t_encounter_s + SEARCH_HALF_WIDTH_S + SEARCH_STEP_S, SEARCH_STEP_S)
-    t_rel = np.concatenate([[0.0], grid - t_off_s])
+    t_rel = np.concatenate([[0.0], search_grid_s(t_off_s, t_encounter_s) - t_off_s])
     tr2 = propagate_states(force, s_off, np.unique(t_rel), t0_s=t_off_s)
     t_abs = t_off_s + tr2.t_s
     tgt = target_unit_ecef(case.target_lat_rad, case.target_lon_rad)

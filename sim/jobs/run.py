@@ -11,6 +11,8 @@ Output directory layout::
     DIR/manoeuvres.parquet   one row per executed or refused manoeuvre
     DIR/events.parquet       reentries, refused burns, faults, collision checks, ...
     DIR/summary.json         headline numbers
+    DIR/<name>.rrd           with ``[output] formats = ["rerun"]`` (and no ``--rrd``): the Rerun recording
+    DIR/oem/<id>.oem         with ``[output] formats = ["oem"]``: the OEM files of ``keepsim export DIR --oem``
     DIR/parts/, DIR/checkpoint.npz   while the run is going (removed when it ends)
     DIR/*.partial, DIR/finalize.json while it finishes (see :mod:`sim.jobs.rundir`)
 
@@ -21,6 +23,11 @@ each): a kill or SIGTERM at any point leaves a directory that resumes to the sam
 with a message naming the damaged file. ``--resume DIR`` refuses a scenario argument, ``--years``,
 ``--policy``, ``--seed`` and ``--out`` (a resumed run is the run that was started; to run longer, start a
 new run); it honours ``--rrd``, ``--spawn`` and ``--allow-plugin``. Resuming a finished run changes nothing.
+
+Before a new run starts, its output is checked (:mod:`sim.jobs.outpaths`): every path, the size of the sample
+table (refused beyond a stated bound, the free space of ``DIR`` or the machine's memory) and, with ``"oem"``, that
+the sample step lets the OEM files meet their interpolation tolerance; with ``announce`` the size is printed
+first, on stdout (``<name>: 24 satellites over 365.0 days sampled every 3600 s: ...``).
 """
 
 from __future__ import annotations
@@ -60,12 +67,14 @@ from sim.forces.third_body import BODIES
 from sim.io.scenario import Scenario, apply_overrides, load_scenario
 from sim.io.text import nesting_message
 from sim.jobs.assemble import build_setup
-from sim.jobs.outpaths import check_output_dir, check_output_file
+from sim.jobs.export import oem_step_problem
+from sim.jobs.outpaths import check_output_dir, check_output_file, check_output_size
 from sim.jobs.progress import Progress
 from sim.jobs.report import print_summary
 from sim.jobs.rundir import (
     COMMIT_NAME,
     MARKER_NAME,
+    OEM_DIR,
     DirLock,
     Faults,
     RunInterrupted,
@@ -97,11 +106,12 @@ def load_run_scenario(path: str | Path, years: float | None = None, policy: str 
     return scenario
 
 
-def make_simulation(scenario, recorders=(), plan_screen=None, allow_plugin: bool = False):
+def make_simulation(scenario, recorders=(), plan_screen=None, allow_plugin: bool = False, setup=None):
     """Build the engine, fleet and policy of a scenario (no output written); a ``module:Class`` policy
-    only with ``allow_plugin``."""
+    only with ``allow_plugin``. ``setup``: its :func:`sim.jobs.assemble.build_setup` if already built (used
+    once: the run moves its fleet)."""
 
-    setup = build_setup(scenario)
+    setup = build_setup(scenario) if setup is None else setup
     earth = setup.force.earth
     fleet = setup.fleet
     ctx = PolicyContext(earth=earth, epoch=scenario.epoch, check_interval_s=scenario.policy.check_interval_s,
@@ -162,7 +172,8 @@ def _resume_refusals(scenario_path, years, policy, seed) -> None:
 def run(scenario_path: str | Path | Scenario | None, out_dir: str | Path, *, years: float | None = None,
         policy: str | None = None, seed: int | None = None, rrd: str | None = None, spawn: bool = False,
         resume: bool = False, progress: bool | None = None, stop_after_samples: int | None = None,
-        overwrite: bool = False, allow_plugin: bool = False, spawn_bind: str = "127.0.0.1") -> dict:
+        overwrite: bool = False, allow_plugin: bool = False, spawn_bind: str = "127.0.0.1",
+        announce: bool = False) -> dict:
     """Run (or resume) a scenario and write the output directory; returns the summary document.
 
     ``scenario_path`` is a scenario file, or a :class:`sim.io.scenario.Scenario` already loaded with
@@ -171,8 +182,9 @@ def run(scenario_path: str | Path | Scenario | None, out_dir: str | Path, *, yea
     ``stop_after_samples`` interrupts the run after that many samples (tests use it to simulate a kill).
     ``overwrite`` writes into a non-empty directory that is not a keepsim run (or over an unfinished one);
     ``allow_plugin`` lets a ``module:Class`` policy be imported (never taken from ``run.json``);
-    ``spawn_bind`` is the address the ``--spawn`` viewer listens on. Resuming a finished run changes
-    nothing and returns its summary with ``"already_finished": True``.
+    ``spawn_bind`` is the address the ``--spawn`` viewer listens on; ``announce`` prints the run's output
+    estimate (stdout) before it starts. Resuming a finished run changes nothing and returns its summary with
+    ``"already_finished": True``.
     """
 
     out = check_output_dir(out_dir, "--resume" if resume else "--out")
@@ -203,19 +215,47 @@ def run(scenario_path: str | Path | Scenario | None, out_dir: str | Path, *, yea
         check_plugin_allowed(scenario.policy.kind, allow_plugin,
                              "--policy" if policy is not None else f"{scenario_path}: policy.kind")
         _validate_active_policy(scenario, allow_plugin)
+        setup, estimate = _check_outputs(scenario, out, rrd)
         claim_dir(out, overwrite)
         lock = DirLock(out)
     try:
         if resume:
-            return _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, allow_plugin)
+            return _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, allow_plugin,
+                           announce)
         try:
             prepare_dir(out, overwrite)
         except OSError as exc:
             raise KeepsimError(f"{out}: cannot prepare the output directory ({exc.strerror or exc})") from None
         return _start(scenario, scenario_path, out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples,
-                      allow_plugin)
+                      allow_plugin, setup, estimate.line() if announce else None)
     finally:
         lock.close()
+
+
+def _check_product_paths(scenario, out: Path, rrd: str | None, source) -> None:
+    """The paths of the extra products of ``[output] formats`` (``source``: the scenario file, for messages):
+    the recording ``DIR/<name>.rrd`` unless ``rrd`` (``--rrd``, checked by the caller) replaces it, and
+    ``DIR/oem/``."""
+    if rrd is None and finish.recording_path(scenario, out, None):
+        check_output_file(finish.recording_path(scenario, out, None), f"{source}: output.formats = ['rerun']:")
+    if "oem" in (scenario.output.formats or ()):
+        check_output_dir(out / OEM_DIR, f"{source}: output.formats = ['oem']:")
+
+
+def _check_outputs(scenario, out: Path, rrd: str | None):
+    """Before a new run claims its directory: the recording path of ``formats = ["rerun"]``, the output size,
+    and that ``formats = ["oem"]`` can be met; returns the run's setup (built here, used by the run) and its
+    output estimate."""
+    source = scenario.source_path
+    _check_product_paths(scenario, out, rrd, source)
+    est = finish.output_estimate(scenario, out, rrd)
+    check_output_size(est, out, str(source))
+    setup = build_setup(scenario)
+    if "oem" in (scenario.output.formats or ()):
+        problem = oem_step_problem(setup.fleet.ids, setup.fleet.state_eci, scenario.output.sample_step_s)
+        if problem is not None:
+            raise KeepsimError(f"{source}: output.formats: 'oem': {problem}")
+    return setup, est
 
 
 def _validate_active_policy(scenario, allow_plugin: bool) -> None:
@@ -232,7 +272,7 @@ def _validate_active_policy(scenario, allow_plugin: bool) -> None:
 
 
 def _start(scenario, scenario_path, out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples,
-           allow_plugin) -> dict:
+           allow_plugin, setup, header) -> dict:
     import tomli_w
 
     fm = scenario.force_model
@@ -247,10 +287,10 @@ def _start(scenario, scenario_path, out, rrd, spawn, viewer, spawn_bind, progres
     except OSError as exc:
         raise KeepsimError(f"{out}: cannot create the output directory ({exc.strerror or exc})") from None
     return _simulate(scenario, opts, out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples,
-                     allow_plugin, checkpoint=None)
+                     allow_plugin, checkpoint=None, setup=setup, header=header)
 
 
-def _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, allow_plugin) -> dict:
+def _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, allow_plugin, announce) -> dict:
     """Resume ``out`` (locked): finish a commit in progress, continue from the checkpoint, restart a run
     that stopped before its first checkpoint, or report a finished run (the states: :mod:`sim.jobs.rundir`)."""
     clean_temporaries(out)
@@ -270,10 +310,12 @@ def _resume(out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, a
     rrd = rrd if rrd is not None else opts.get("rrd")
     if rrd is not None:
         check_output_file(rrd, "--rrd")
+    _check_product_paths(scenario, out, rrd, out / "scenario.toml")
     if checkpoint is None:
         sys.stderr.write(f"keepsim run: {out}: no checkpoint yet; running from the start\n")
+    header = finish.output_estimate(scenario, out, rrd).line() if announce else None
     return _simulate(scenario, opts, out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples,
-                     allow_plugin, checkpoint=checkpoint)
+                     allow_plugin, checkpoint=checkpoint, header=header)
 
 
 def _finished(out: Path) -> dict:
@@ -289,18 +331,23 @@ def _finished(out: Path) -> dict:
 
 
 def _simulate(scenario, opts, out, rrd, spawn, viewer, spawn_bind, progress, stop_after_samples, allow_plugin,
-              checkpoint) -> dict:
+              checkpoint, setup=None, header=None) -> dict:
+    """Run (or continue from ``checkpoint``) and finish; ``header`` (the output estimate) is printed (stdout)
+    once the directory is known to be usable, just before the work starts."""
     faults = Faults(os.environ.get("KEEPSIM_FAULT_AT"))
+    rrd = finish.recording_path(scenario, out, rrd)
     resolved = scenario.resolved_dict()
     fp = fingerprint({"scenario": resolved, "policy": opts["policy"], "seed": opts["seed"]})
     if checkpoint is not None and checkpoint[1]["fingerprint"] != fp:
         raise KeepsimError(f"{out / CHECKPOINT_NAME}: checkpoint belongs to a different scenario or options "
                            "(scenario.toml or run.json changed); cannot resume")
+    if header is not None:
+        print(f"{scenario.name}: {header}", flush=True)
     try:
         recorder = ParquetRecorder(out)
     except OSError as exc:
         raise KeepsimError(f"{out}: cannot create the output directory ({exc.strerror or exc})") from None
-    sim, setup = make_simulation(scenario, [recorder], allow_plugin=allow_plugin)
+    sim, setup = make_simulation(scenario, [recorder], allow_plugin=allow_plugin, setup=setup)
     live = None
     if spawn:
         from sim.record.rerun import RerunRecorder
@@ -431,7 +478,7 @@ def run_main(args: argparse.Namespace) -> int:
     try:
         summary = run(args.scenario, out, years=args.years, policy=args.policy, seed=args.seed, rrd=args.rrd,
                       spawn=args.spawn, resume=args.resume is not None, overwrite=args.overwrite,
-                      allow_plugin=args.allow_plugin, spawn_bind=args.spawn_bind)
+                      allow_plugin=args.allow_plugin, spawn_bind=args.spawn_bind, announce=True)
     except RunInterrupted as exc:
         print(f"keepsim run: {exc}", file=sys.stderr)
         return 143

@@ -36,6 +36,8 @@ MARKER_NAME = ".keepsim-run"
 LOCK_NAME = ".keepsim.lock"
 #: Commit record of the finalisation (present only between the commit point and its completion).
 COMMIT_NAME = "finalize.json"
+#: Directory of the OEM files of ``[output] formats = ["oem"]``, inside the run directory.
+OEM_DIR = "oem"
 #: Exit code of a process ended by the fault-injection hook (:class:`Faults`).
 FAULT_EXIT = 86
 RUN_FILES = ("samples.parquet", "manoeuvres.parquet", "events.parquet", "summary.json", "formation.parquet",
@@ -48,10 +50,15 @@ class RunInterrupted(KeepsimError):
 
 def prepare_dir(out: Path, overwrite: bool) -> None:
     """Make ``out`` ready for a fresh run (the caller holds its lock): refuse an unfinished run unless
-    ``overwrite``, then remove the files of a previous run (only keepsim's own)."""
+    ``overwrite``, then remove the files of a previous run (only keepsim's own: the OEM files of ``oem/`` only
+    in a keepsim run directory, so that a satellite the new run does not have leaves no ephemeris behind)."""
     if not overwrite and ((out / CHECKPOINT_NAME).exists() or (out / COMMIT_NAME).exists()):
         raise KeepsimError(f"{out}: holds an unfinished run; continue it with --resume {out}, "
                            "or pass --overwrite to start again, or choose another --out")
+    oem = out / OEM_DIR
+    if is_run_dir(out) and oem.is_dir():
+        for path in list(oem.glob("*.oem")) + list(oem.glob("*.oem" + STAGED_SUFFIX)):
+            path.unlink()
     for name in RUN_FILES + (COMMIT_NAME, "run.json", "scenario.toml"):
         (out / name).unlink(missing_ok=True)
     clean_temporaries(out)

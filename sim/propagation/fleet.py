@@ -3,8 +3,10 @@
 :func:`propagate_states` wraps :func:`sim.propagation.numerical.propagate_fleet` with what a run needs
 around the integrator: packing the spacecraft into runtime parameters, refreshing each satellite's
 local density fit when the satellite leaves the altitude span it was made for or the atmosphere's
-inputs change, and constant-thrust arcs. With third bodies or SRP the equations depend on time: every
-caller of :func:`propagate_fleet` packs the lanes' clocks with :func:`pack_ephemeris_pars`.
+inputs change, constant-thrust arcs, and (optionally) a surface stop: a satellite found below a floor
+altitude is stopped there rather than propagated through the Earth. With third bodies or SRP the
+equations depend on time: every caller of :func:`propagate_fleet` packs the lanes' clocks with
+:func:`pack_ephemeris_pars`.
 
 Example
 -------
@@ -29,8 +31,9 @@ from sim.core.time import j2000_tt_s
 from sim.forces.atmosphere import Atmosphere, LocalFit
 from sim.forces.third_body import check_bodies, inertial_rotation
 from sim.kernels.elements import cartesian_to_nonsingular
+from sim.kernels.frames import geodetic_lat_lon_height
 from sim.propagation.dynamics import Dynamics
-from sim.propagation.numerical import DEFAULT_TOL, STATUS_OK, propagate_fleet
+from sim.propagation.numerical import DEFAULT_TOL, STATUS_OK, STATUS_REENTERED, propagate_fleet
 
 #: Margin added on each side of a satellite's altitude span when its density fit is made, m.
 FIT_MARGIN_M = 5_000.0
@@ -93,13 +96,15 @@ class ConstantThrust:
 @dataclass
 class Trajectory:
     """Propagation output: ``state_eci`` (n, k, 6) m and m/s at ``t_s`` (k,), ``mass_kg`` (n, k),
-    ``drag_dv_mps`` (n, k) or None, ``status`` (n,) codes of :mod:`sim.propagation.numerical`."""
+    ``drag_dv_mps`` (n, k) or None, ``status`` (n,) codes of :mod:`sim.propagation.numerical`, and with a
+    floor altitude ``t_stop_s`` (n,): the time each satellite was found below it, s (NaN: never; None: no floor)."""
 
     t_s: np.ndarray
     state_eci: np.ndarray
     mass_kg: np.ndarray
     drag_dv_mps: np.ndarray | None
     status: np.ndarray
+    t_stop_s: np.ndarray | None = None
 
 
 def altitude_span_m(state_eci: np.ndarray, earth: EarthModel) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +122,15 @@ def altitude_span_m(state_eci: np.ndarray, earth: EarthModel) -> tuple[np.ndarra
         lo = lo + 0.0
         hi = hi + earth.re_m * earth.flattening * sin_i**2
     return lo, hi
+
+
+def surface_altitude_m(r_eci_m: np.ndarray, earth: EarthModel) -> np.ndarray:
+    """Altitude above ``earth``'s shape (sphere: ``|r| - Re``; ellipsoid: geodetic height), m; ``r_eci_m``
+    (..., 3) m, the result (...). The height is the same in any frame rotated about the pole (ECI or ECEF)."""
+    r = np.asarray(r_eci_m, dtype=float)
+    if earth.earth_shape == "ellipsoid":
+        return geodetic_lat_lon_height(r, earth.re_m, earth.flattening)[2]
+    return np.linalg.norm(r, axis=-1) - earth.re_m
 
 
 def density_fit(atmosphere: Atmosphere, state_eci: np.ndarray, earth: EarthModel, t_s: float,
@@ -185,7 +199,7 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
                      mass_kg: np.ndarray | float = 1.0, cd_area_m2: np.ndarray | float = 0.0,
                      t0_s: float = 0.0, thrust: ConstantThrust | None = None,
                      track_drag_dv: bool = False, refresh_s: float = 86400.0,
-                     cr_area_m2: np.ndarray | float = 0.0) -> Trajectory:
+                     cr_area_m2: np.ndarray | float = 0.0, floor_altitude_m: float | None = None) -> Trajectory:
     """Propagate every satellite from ``state_eci`` (at time 0 of ``t_out_s``) to each output time.
 
     Parameters
@@ -200,6 +214,12 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
     track_drag_dv : also integrate the along-track drag impulse.
     refresh_s : longest span a density fit is used before it is redone, s.
     cr_area_m2 : (n,) or scalar radiation-pressure coefficient times sunlit area, m^2 (used with ``force.srp``).
+    floor_altitude_m : surface stop, m (None: none, a satellite is propagated through the Earth). A satellite
+        whose altitude (:func:`surface_altitude_m`) is below it at an output time or at the end of an integration
+        segment stops there: status :data:`~sim.propagation.numerical.STATUS_REENTERED`, NaN rows from that
+        output time on, ``t_stop_s`` that time. Segments end at output times, at density-fit refreshes and,
+        under drag, before any satellite decays by more than half the fit margin (2.5 km) at its current
+        rate, so the check is that fine.
     """
     s0 = np.atleast_2d(np.asarray(state_eci, dtype=float))
     n = s0.shape[0]
@@ -223,6 +243,7 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
     out = np.full((n, t.size, n_state), np.nan)
     out[:, 0] = y
     status = np.zeros(n, dtype=np.int8)
+    t_stop = None if floor_altitude_m is None else np.full(n, np.nan)
     tc = t[0]
     k = 0  # index of the last output written
     while k < t.size - 1:
@@ -249,6 +270,7 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
             seg_end, grid = t[j], t[k + 1:j + 1] - tc
         res = propagate_fleet(dyn, y[live], pars, float(seg_end - tc), t_grid_s=grid, tol=force.tol)
         y[live] = res.y_end
+        k_seg = k
         if grid is not None:
             seg = np.full((n, grid.size, n_state), np.nan)
             seg[live] = res.y_grid
@@ -258,12 +280,32 @@ def propagate_states(force: ForceModel, state_eci: np.ndarray, t_out_s: np.ndarr
         failed = res.status != STATUS_OK
         st[failed] = res.status[failed]
         status[live] = st
+        if floor_altitude_m is not None:
+            _stop_below_floor(out, y, status, t_stop, t, k_seg, k, seg_end, floor_altitude_m, force.earth)
         y[status != STATUS_OK] = np.nan
         tc = seg_end
     names = dyn.state_names
     mass_out = out[:, :, names.index("mass_kg")] if dyn.thrust else np.repeat(mass[:, None], t.size, axis=1)
     return Trajectory(t_s=t, state_eci=out[:, :, :6], mass_kg=mass_out,
-                      drag_dv_mps=out[:, :, names.index("drag_dv_mps")] if dyn.drag_dv else None, status=status)
+                      drag_dv_mps=out[:, :, names.index("drag_dv_mps")] if dyn.drag_dv else None, status=status,
+                      t_stop_s=t_stop)
+
+
+def _stop_below_floor(out: np.ndarray, y: np.ndarray, status: np.ndarray, t_stop: np.ndarray, t: np.ndarray,
+                      k0: int, k1: int, seg_end: float, floor_m: float, earth: EarthModel) -> None:
+    """Stop the live satellites found below ``floor_m`` on the segment's output rows ``k0 + 1 .. k1`` of ``out``
+    (n, k, n_state) or at its end ``y`` (n, n_state): NaN rows from the first row below on, status
+    ``STATUS_REENTERED``, ``t_stop`` the time of that row (or ``seg_end``). Arrays are updated in place."""
+    live = np.flatnonzero(status == STATUS_OK)
+    with np.errstate(invalid="ignore"):
+        below_rows = surface_altitude_m(out[live, k0 + 1:k1 + 1, :3], earth) < floor_m  # (m, k1 - k0)
+        below_end = surface_altitude_m(y[live, :3], earth) < floor_m
+    for j in np.flatnonzero(below_rows.any(axis=1) | below_end):
+        i = live[j]
+        first = k0 + 1 + int(np.argmax(below_rows[j])) if below_rows[j].any() else k1 + 1
+        out[i, first:] = np.nan
+        t_stop[i] = t[first] if first <= k1 else seg_end
+        status[i] = STATUS_REENTERED
 
 
 def _decay_limited_span_s(fit: LocalFit, y: np.ndarray, ballistic_m2pkg: np.ndarray, earth: EarthModel) -> float:

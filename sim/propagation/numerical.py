@@ -42,6 +42,9 @@ def default_tolerance(span_s: float) -> float:
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
+#: Stopped below a floor altitude (:func:`sim.propagation.fleet.propagate_states` with ``floor_altitude_m``); the
+#: same code as the mean-element propagator's ``STATUS_DECAYED``.
+STATUS_REENTERED = 3
 
 _CACHE: dict[tuple[str, float, int], object] = {}
 

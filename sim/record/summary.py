@@ -2,9 +2,18 @@
 
 Per satellite: total dv, manoeuvre count, the along-track drag impulse it experienced
 (``drag_dv_mps`` = integral of ``|a_drag . t_hat| dt``, the physical floor of drag make-up), propellant
-used, whether it re-entered, the largest along-track deviation after acquisition and the fraction of
-samples after acquisition with every tracked deviation inside its box. *Acquisition* is the first
-sample at which all tracked deviations of that satellite are inside their boxes.
+used, the largest along-track deviation after acquisition and the fraction of samples after acquisition
+with every tracked deviation inside its box. *Acquisition* is the first sample at which all tracked
+deviations of that satellite are inside their boxes.
+
+Its life (:func:`satellite_life`): how long it was alive in the run (``alive_days``: until it re-entered or
+failed, else the whole run), whether and when it re-entered (``reentered``, ``reentered_day``) and ran out
+of propellant (``propellant_exhausted``, ``propellant_exhausted_day``: :mod:`sim.engine.burns` says when a
+satellite runs dry) and for how long it then drifted freely (``free_drift_days``). The box statistics count
+only the samples taken while it was alive, and a satellite that re-entered left its box by falling: every
+sample time of the run after its reentry (at least one) counts as outside the box, so its
+``time_in_box_fraction`` is over the run from its acquisition, never 1 (its ``max_abs_<dev>`` are over the
+samples of its life; the fall after the last one is not in them). Times are days since the epoch.
 
 Energy-honest accounting (:mod:`sim.record.accounting` has the equations and references): per satellite
 ``dv_orbit_change_mps`` is the Δv worth of the change of the mean elements between its first and last
@@ -19,17 +28,21 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from sim.core.constants import JULIAN_YEAR_S, EarthModel
+from sim.core.constants import DAY_S, JULIAN_YEAR_S, EarthModel
+from sim.core.time import NS_PER_S as NS
 from sim.engine import REENTERED
 from sim.record import accounting as acc
 
 
-def box_statistics(samples: pd.DataFrame, boxes: dict[str, float]) -> pd.DataFrame:
-    """Per satellite: ``acquired_t_ns``, ``time_in_box_fraction`` and ``max_abs_<dev>`` after acquisition."""
+def box_statistics(samples: pd.DataFrame, boxes: dict[str, float], reentered=frozenset()) -> pd.DataFrame:
+    """Per satellite: ``acquired_t_ns``, ``time_in_box_fraction`` and ``max_abs_<dev>`` after acquisition, over
+    its active samples; for the satellites in ``reentered`` (ids) every sample after the reentry (at least one)
+    counts as outside the box (in the fraction, not in the maxima)."""
     cols = [f"dev_{k}" for k in boxes if f"dev_{k}" in samples]
     ids = samples["sat_id"].unique() if len(samples) else []
     rows = []
     for sid, g in samples.groupby("sat_id", sort=False):
+        fallen = max(int((g["status"] == "reentered").sum()), 1) if "status" in g else 1
         g = g[g["status"] == "active"] if "status" in g else g
         row = {"sat_id": sid}
         if not cols or g.empty:
@@ -41,6 +54,8 @@ def box_statistics(samples: pd.DataFrame, boxes: dict[str, float]) -> pd.DataFra
         inside = np.ones(len(g), dtype=bool)
         for c in cols:
             inside &= np.abs(g[c].to_numpy()) <= boxes[c[4:]] * (1 + 1e-9)
+        if sid in reentered:  # the samples after the fall (at least one): out of the box, never acquisition
+            inside = np.append(inside, np.zeros(fallen, dtype=bool))
         first = int(np.argmax(inside)) if inside.any() else None
         if first is None:
             row.update({"acquired_t_ns": None, "time_in_box_fraction": 0.0})
@@ -139,6 +154,21 @@ def nominal_drag_floor(fleet, initial_mass_kg: np.ndarray, atmosphere, earth: Ea
                                       rotation_radps=earth.rotation_radps)
 
 
+def satellite_life(fleet, k: int, duration_s: float) -> dict:
+    """Satellite ``k``'s life in the run (module docstring): ``alive_days``, ``reentered``, ``reentered_day``,
+    ``propellant_exhausted``, ``propellant_exhausted_day``, ``free_drift_days`` (days; None: did not happen)."""
+    retired = int(fleet.retired_ns[k])
+    end_s = retired / NS if retired >= 0 else duration_s
+    reentered = bool(fleet.status[k] == REENTERED)
+    dry_ns = int(fleet.exhausted_ns[k])
+    dry_s = dry_ns / NS if dry_ns >= 0 else None
+    return {"reentered": reentered, "reentered_day": end_s / DAY_S if reentered else None,
+            "propellant_exhausted": dry_s is not None,
+            "propellant_exhausted_day": None if dry_s is None else dry_s / DAY_S,
+            "alive_days": end_s / DAY_S,
+            "free_drift_days": 0.0 if dry_s is None else max(end_s - dry_s, 0.0) / DAY_S}
+
+
 def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s: float, wall_time_s: float,
                   fleet, initial_mass_kg: np.ndarray, samples: pd.DataFrame, manoeuvres: pd.DataFrame,
                   boxes: dict[str, float], extra: dict | None = None, earth: EarthModel | None = None,
@@ -151,7 +181,8 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
     earth = earth if earth is not None else EarthModel()
     change = orbit_change(samples, fleet.ids, earth)
     floor = nominal_drag_floor(fleet, initial_mass_kg, atmosphere, earth, duration_s)
-    stats = box_statistics(samples, boxes) if len(samples) else pd.DataFrame({"sat_id": list(fleet.ids)})
+    fell = {sid for k, sid in enumerate(fleet.ids) if fleet.status[k] == REENTERED}
+    stats = box_statistics(samples, boxes, fell) if len(samples) else pd.DataFrame({"sat_id": list(fleet.ids)})
     stats = stats.set_index("sat_id") if "sat_id" in stats else stats
     executed = manoeuvres[manoeuvres["status"] == "executed"] if len(manoeuvres) else manoeuvres
     sats = []
@@ -165,7 +196,7 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
             "n_manoeuvres": int(fleet.n_manoeuvres[k]),
             "drag_dv_mps": float(fleet.drag_dv_mps[k]),
             "propellant_used_kg": float(initial_mass_kg[k] - fleet.mass_kg[k]),
-            "reentered": bool(fleet.status[k] == REENTERED),
+            **satellite_life(fleet, k, duration_s),
             "max_abs_dev_along_track_m": None if along is None or pd.isna(along) else float(along),
             "time_in_box_fraction": None if tib is None or pd.isna(tib) else float(tib),
             "dv_orbit_change_mps": float(change.at[sid, "dv_orbit_change_mps"]),
@@ -191,6 +222,7 @@ def build_summary(*, scenario_name: str, policy_name: str, seed: int, duration_s
                    "n_manoeuvres": int(np.sum(fleet.n_manoeuvres)),
                    "drag_dv_mps": float(np.sum(fleet.drag_dv_mps)),
                    "n_reentered": int(np.sum(fleet.status == REENTERED)),
+                   "n_propellant_exhausted": int(np.sum(fleet.exhausted_ns >= 0)),
                    "n_refused": int((manoeuvres["status"] != "executed").sum()) if len(manoeuvres) else 0,
                    "n_executed": int(len(executed)),
                    "n_fallback_plans": int(n_fallback_plans)},

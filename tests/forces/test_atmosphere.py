@@ -257,6 +257,23 @@ def test_factory_builds_every_model(tmp_path):
     ({"model": "exponential", "rho0_kgpm3": "big", "h0_m": 7e5, "scale_height_m": 8e4},
      "drag.atmosphere.rho0_kgpm3: must be a finite number in kg/m^3, got 'big'"),
     ({"model": "vallado", "h0_m": 1.0}, "drag.atmosphere.h0_m: unknown key"),
+    # issue 17: the exponential model's keys within their plausible ranges (sim.core.plausible), the density
+    # checked against table 8-4 at the base altitude
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700e6, "scale_height_m": 88667.0},
+     "drag.atmosphere.h0_m: must be in the plausible range [0, 2e+06] (SI), got 7e+08 (a base altitude"),
+    ({"model": "exponential", "rho0_kgpm3": 1.225, "h0_m": -1.0, "scale_height_m": 8500.0},
+     "drag.atmosphere.h0_m: must be in the plausible range [0, 2e+06] (SI), got -1"),
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700e3, "scale_height_m": 88.667},
+     "drag.atmosphere.scale_height_m: must be in the plausible range [1000, 2e+06] (SI), got 88.667 (Earth's"),
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700e3, "scale_height_m": 88667e3},
+     "drag.atmosphere.scale_height_m: must be in the plausible range [1000, 2e+06] (SI), got 8.8667e+07"),
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-11, "h0_m": 700e3, "scale_height_m": 88667.0},
+     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude "
+     "(700 km: 3.614e-14 kg/m^3, Vallado table 8-4), got 3.614e-11 kg/m^3"),
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-17, "h0_m": 700e3, "scale_height_m": 88667.0},
+     "drag.atmosphere.rho0_kgpm3: must be within a factor 100"),
+    ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700.0, "scale_height_m": 88667.0},
+     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude (0.7 km"),
     ({"model": "jacchia"}, "drag.atmosphere.model: must be one of"),
     ({}, "drag.atmosphere.model: missing"),
     ({"model": "nrlmsis"}, "drag.atmosphere.solar_activity: missing"),
@@ -293,6 +310,18 @@ def test_factory_errors_name_field_unit_and_value(spec, message):
         make_atmosphere(spec, EPOCH, "scenario.toml")
     text = str(info.value)
     assert text.startswith("scenario.toml: ") and message in text and "\n" not in text
+
+
+@pytest.mark.parametrize("rho0_kgpm3, h0_m, scale_height_m", [
+    (1.225, 0.0, 8500.0),  # sea level
+    (3.614e-13, 700e3, 88667.0),  # ten times table 8-4 (the propagate examples)
+    (6.967e-13, 500e3, 63822.0),  # the bundled scenarios' value
+    (1e-16, 2e6, 2e6),  # the ends of the ranges
+])
+def test_factory_accepts_plausible_exponential_models(rho0_kgpm3, h0_m, scale_height_m):
+    atm = make_atmosphere({"model": "exponential", "rho0_kgpm3": rho0_kgpm3, "h0_m": h0_m,
+                           "scale_height_m": scale_height_m}, EPOCH)
+    assert (atm.rho0_kgpm3, atm.h0_m, atm.scale_height_m) == (rho0_kgpm3, h0_m, scale_height_m)
 
 
 def test_factory_default_message_has_no_source_prefix_and_is_a_config_error():

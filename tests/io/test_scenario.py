@@ -6,6 +6,8 @@ import copy
 import dataclasses
 import math
 import re
+import shutil
+import time
 import tomllib
 from pathlib import Path
 
@@ -18,10 +20,13 @@ from hypothesis import strategies as st
 from policies.base import PolicyContext, policy_from_config, validate_policy_table
 from sim.core.constants import EARTH_RE_M, JULIAN_YEAR_S, EarthModel
 from sim.core.errors import ConfigError, ScenarioError
-from sim.forces.atmosphere import atmosphere_from_settings, make_atmosphere
+from sim.core.plausible import PLAUSIBLE
+from sim.forces.atmosphere import atmosphere_from_settings, implausible_density, make_atmosphere
 from sim.io.scenario.loader import apply_overrides, field_name, load_scenario, load_scenario_text
 from sim.io.schema import fields as schema
 from sim.io.tomlpos import TomlLocator
+from sim.jobs.assemble import build_setup
+from tests.scenarios import import_scenario_head, small_scenario
 from tests.tolerances import ONE_MM, ONE_NRAD
 
 HERE = Path(__file__).resolve().parents[1]
@@ -104,11 +109,13 @@ def test_explicit_line_numbers():
     bad = bad.replace("drag_area_m2 = 2.7", "drag_area_m2 = -2.7")
     got = messages_of(bad, "walker.toml")
     assert got == (
-        f"walker.toml:{lines.index('mass_kg = 260.0') + 1}: spacecraft.mass_kg: must be > 0 (kg), got -5.0",
+        f"walker.toml:{lines.index('mass_kg = 260.0') + 1}: spacecraft.mass_kg: must be in [0.001, 1000000] (kg), "
+        "got -5.0 (chipsats weigh a few grams, the ISS 4.2e5 kg)",
         f"walker.toml:{lines.index('phasing = 1') + 1}: shells[0].phasing: "
         "must be in [0, planes - 1] = [0, 2], got 7",
         f"walker.toml:{next(i for i, s in enumerate(lines) if s.startswith('drag_area_m2 = 2.7')) + 1}: "
-        "satellites[0].drag_area_m2: must be >= 0 (m^2), got -2.7",
+        "satellites[0].drag_area_m2: must be in [0, 10000] (m^2), got -2.7 (the ISS's solar arrays are about "
+        "2,500 m^2; an area in cm^2 is 1e4 times larger)",
     )
     # a missing key is reported at its table's header
     got = messages_of(text.replace("total = 24\n", ""), "walker.toml")
@@ -242,6 +249,136 @@ def test_every_field_is_documented():
                 assert lo is None or f.default >= lo, (sec.name, f.key)
     md = schema.describe_markdown()
     assert all(f"`{f.key}`" in md for s in schema.SECTIONS for f in s.fields)
+
+
+# -- plausible ranges: unit mistakes ---------------------------------------------------------------------
+def _why(name: str) -> str:
+    return f" ({PLAUSIBLE[name].why})"
+
+
+#: (text of walker.toml, what replaces it, the field named, the message): every value is a unit mistake that was
+#: once accepted (issue 17); the last line of the replacement is the line the message names.
+UNIT_MISTAKES = [
+    ("j2 = true", "j2 = true\nmu_m3ps2 = 398600.4418", "force_model.mu_m3ps2",
+     "must be in [3.9e+14, 4.07e+14] (m^3/s^2), got 398600.4418" + _why("mu_m3ps2")),
+    ("j2 = true", "j2 = true\nre_m = 6378.137", "force_model.re_m",
+     "must be in [6300000, 6400000] (m), got 6378.137" + _why("re_m")),
+    ("j2 = true", "j2 = true\nearth_rotation_radps = 4.178e-3", "force_model.earth_rotation_radps",
+     "must be in [0, 0.0001] (rad/s), got 0.004178" + _why("earth_rotation_radps")),
+    ("j2 = true", "j2 = true\nj2_value = 1.0826", "force_model.j2_value",
+     "must be in [0, 0.01], got 1.0826" + _why("j2")),
+    ("altitude_km = 550.0", "altitude_km = 550000.0", "shells[0].altitude_km",
+     "must be in [150, 100000] (km), got 550000.0" + _why("altitude_m")),
+    ("a_km = 6928.137", "altitude_km = 550000.0", "satellites[0].altitude_km",
+     "must be in [150, 100000] (km), got 550000.0" + _why("altitude_m")),
+    ("a_km = 6928.137", "a_km = 6928137.0", "satellites[0].a_km",
+     "a - Re must be <= 100000 km, got 6.92176e+06 km" + _why("altitude_m")),
+    ("h0_km = 700.0", "h0_km = 700000.0", "force_model.h0_km",
+     "must be in [0, 2000] (km), got 700000.0" + _why("atmosphere_h0_m")),
+    ("scale_height_km = 88.667", "scale_height_km = 88667.0", "force_model.scale_height_km",
+     "must be in [1, 2000] (km), got 88667.0" + _why("scale_height_m")),
+    ("rho0_kgpm3 = 3.614e-13", "rho0_kgpm3 = 3.614e-10", "force_model.rho0_kgpm3",
+     implausible_density(3.614e-10, 700e3)),
+    ("drag_area_m2 = 2.6", "drag_area_m2 = 26000.0", "spacecraft.drag_area_m2",
+     "must be in [0, 10000] (m^2), got 26000.0" + _why("area_m2")),
+    ("drag_area_m2 = 2.6", "drag_area_m2 = 2.6\nsrp_area_m2 = 26000.0", "spacecraft.srp_area_m2",
+     "must be in [0, 10000] (m^2), got 26000.0" + _why("area_m2")),
+    ("mass_kg = 260.0", "mass_kg = 2.6e6", "spacecraft.mass_kg",
+     "must be in [0.001, 1000000] (kg), got 2600000.0" + _why("mass_kg")),
+    ("isp_s = 220.0", "isp_s = 2.2e6", "spacecraft.isp_s",
+     "must be in (0, 100000] (s), got 2200000.0" + _why("isp_s")),
+    ("isp_s = 220.0", "isp_s = 220.0\nthrust_n = 1e7", "spacecraft.thrust_n",
+     "must be in (0, 1000000] (N), got 10000000.0" + _why("thrust_n")),
+]
+
+
+@pytest.mark.parametrize("old, new, field, message", UNIT_MISTAKES, ids=[m[2] for m in UNIT_MISTAKES])
+def test_a_unit_mistake_is_refused_with_the_range_and_the_reason(old, new, field, message):
+    text = WALKER.read_text()
+    assert text.count(old) == 1
+    bad = text.replace(old, new)
+    line = next(i for i, s in enumerate(bad.splitlines()) if s.startswith(new.splitlines()[-1])) + 1
+    assert messages_of(bad, "walker.toml") == (f"walker.toml:{line}: {field}: {message}",)
+
+
+def test_a_position_in_metres_under_r_eci_km_is_one_message():
+    text = (WALKER.read_text().split("[[shells]]")[0] + '[[satellites]]\nid = "C"\n'
+            "r_eci_km = [6928137.0, 0.0, 0.0]\nv_eci_mps = [0.0, 7584.0, 0.0]\n")
+    line = text.splitlines().index("r_eci_km = [6928137.0, 0.0, 0.0]") + 1
+    assert messages_of(text, "c.toml") == (f"c.toml:{line}: satellites[0].r_eci_km: altitude |r| - Re must be <= "
+                                           "100000 km, got 6.92176e+06 km" + _why("altitude_m"),)
+
+
+def test_the_bundled_values_are_inside_the_ranges():
+    """The reference values the ranges are built around, and the walker scenario, load."""
+    text = WALKER.read_text().replace("j2 = true", "j2 = true\nmu_m3ps2 = 3.986004418e14\nre_m = 6378137.0\n"
+                                      "earth_rotation_radps = 7.292115e-5\nj2_value = 1.08262668e-3")
+    fm = load_scenario_text(text, "w.toml").force_model
+    assert (fm.mu_m3ps2, fm.re_m, fm.earth_rotation_radps) == (3.986004418e14, 6378137.0, 7.292115e-5)
+
+
+# -- the fleet's size ------------------------------------------------------------------------------------
+def _big_shell(total: int, prefix: str = "A") -> str:
+    return (f'\n[[shells]]\nkind = "walker-delta"\naltitude_km = 550.0\ninclination_deg = 53.0\ntotal = {total}\n'
+            f'planes = 1\nid_prefix = "{prefix}"\n')
+
+
+def test_eleven_shells_of_100000_are_refused_at_load_with_the_count():
+    text = WALKER.read_text().split("[[shells]]")[0] + "".join(_big_shell(100_000, f"S{k}") for k in range(11))
+    line = [i for i, s in enumerate(text.splitlines()) if s == "total = 100000"][1] + 1
+    assert messages_of(text, "big.toml") == (
+        f"big.toml:{line}: shells[1].total: the fleet would have 1,100,000 satellites (1,100,000 in 11 [[shells]], "
+        "0 [[satellites]]): keepsim runs at most 100,000 satellites",)
+
+
+def test_an_explicit_satellite_beyond_the_bound_is_named():
+    text = WALKER.read_text().replace("total = 24", "total = 100000").replace("planes = 3", "planes = 4")
+    line = text.splitlines().index('id = "SAT-X"') + 1
+    assert messages_of(text, "w.toml") == (
+        f"w.toml:{line}: satellites[0].id: the fleet would have 100,001 satellites (100,000 in 1 [[shells]], "
+        "1 [[satellites]]): keepsim runs at most 100,000 satellites",)
+
+
+def test_an_import_beyond_the_bound_is_refused_before_its_satellites_are_built(tmp_path):
+    shutil.copy(HERE / "reference" / "tle" / "two_objects.3le", tmp_path)
+    head = import_scenario_head("2006-06-26T00:00:00Z")
+    (tmp_path / "full.toml").write_text(head + _big_shell(99_999) + '\n[[imports]]\nfile = "two_objects.3le"\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(tmp_path / "full.toml")
+    (message,) = info.value.messages
+    assert ": imports[0].file: 2 objects, but the fleet has room for 1 more (keepsim runs at most 100,000 " \
+        "satellites: shells, satellites and 1 [[imports]] together)" in message
+    (tmp_path / "fits.toml").write_text(head + _big_shell(99_999) + '\n[[imports]]\nfile = "two_objects.3le"\n'
+                                        'objects = ["DELTA 1 DEB"]\n')
+    scn = load_scenario(tmp_path / "fits.toml")
+    assert scn.shells[0].total + len(scn.satellites) == 100_000
+
+
+# -- from the scenario to the fleet ---------------------------------------------------------------------
+def test_a_duplicate_id_against_a_large_shell_is_found_quickly():
+    """The duplicate search was quadratic in the fleet (minutes for 100,000 satellites)."""
+    text = (WALKER.read_text().replace("total = 24", "total = 99999").replace('id = "SAT-X"', 'id = "P3-S33333"'))
+    scn = load_scenario_text(text, "dup.toml")
+    t0 = time.perf_counter()
+    with pytest.raises(ScenarioError) as info:
+        build_setup(scn)
+    assert time.perf_counter() - t0 < 20.0
+    assert info.value.messages == ("dup.toml: satellites[0].id: duplicate satellite id 'P3-S33333' (also made by "
+                                   "shells[0]; set id_prefix on shells)",)
+
+
+@pytest.mark.parametrize("inclination_deg", [0.0, 180.0])
+def test_an_equatorial_shell_with_an_inclination_error_builds_whatever_the_seed(inclination_deg):
+    """An error past 0 or 180 deg is folded back into [0, 180] deg: the same plane seen from its other node."""
+    text = (WALKER.read_text().replace("inclination_deg = 53.0", f"inclination_deg = {inclination_deg}")
+            .replace("isp_s = 220.0", "isp_s = 220.0\ninjection_sigma_i_deg = 0.01"))
+    for seed in range(6):
+        setup = build_setup(load_scenario_text(text.replace("seed = 1", f"seed = {seed}"), "eq.toml"))
+        r, v = setup.fleet.state_eci[:24, :3], setup.fleet.state_eci[:24, 3:]
+        h = np.cross(r, v)
+        tilt_deg = np.degrees(np.arccos(np.clip(h[:, 2] / np.linalg.norm(h, axis=1), -1.0, 1.0)))
+        assert np.all(np.abs(tilt_deg - inclination_deg) < 0.1), (seed, tilt_deg)  # 10 sigma: no flipped orbit
+        assert np.any(np.abs(tilt_deg - inclination_deg) > 1e-4), seed  # the error was applied
 
 
 # -- round trip ------------------------------------------------------------------------------------------
@@ -378,3 +515,11 @@ def test_mutations_only_ever_raise_scenario_errors(tree, strict_policy):
             g = MESSAGE.match(m)
             assert g and g["file"] == "fuzz.toml", m
             assert 1 <= int(g["line"]) <= n_lines, m
+
+
+def test_a_thrust_of_more_than_ten_g_is_refused_on_the_satellite_that_has_it(tmp_path):
+    """Issue 17: 1e12 N burns last microseconds and stall the integrator; thrust / mass is bounded at 100 m/s^2."""
+    text = small_scenario().replace("propellant_kg = 20.0\n", "propellant_kg = 20.0\nthrust_n = 1e5\n", 1)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario_text(text, "ten_g.toml")
+    assert "spacecraft.thrust_n: thrust / mass_kg must be <= 100 m/s^2" in str(err.value)

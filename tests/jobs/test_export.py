@@ -289,3 +289,82 @@ def test_full_disk_midway_removes_every_staged_file(run_dir, tmp_path, monkeypat
         export_run(run_dir, oem_dir=tmp_path / "oem", opm_dir=tmp_path / "opm")
     assert "No space left on device" in _one_line(e)
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
+
+
+# -- damaged tables: refused with the file, the column and the first bad row ---------------------------------------
+NAT = np.iinfo(np.int64).min
+
+
+def _tampered(run_dir, tmp_path, table: str, change) -> object:
+    """A copy of the run directory whose ``table`` went through ``change(df) -> df``."""
+    import shutil
+
+    copy = tmp_path / "tampered"
+    shutil.copytree(run_dir, copy)
+    df = change(pd.read_parquet(copy / f"{table}.parquet"))
+    df.to_parquet(copy / f"{table}.parquet", index=False)
+    return copy
+
+
+def _set(column: str, row: int, value):
+    def change(df):
+        df = df.copy()
+        if isinstance(value, float) and df[column].dtype.kind in "iu":
+            df[column] = df[column].astype(float)
+        df.loc[row, column] = value
+        return df
+    return change
+
+
+def _swap_rows(a: int, b: int):
+    """Rows alternate between the two satellites: rows 2 and 6 are the same satellite's samples 1 and 3."""
+    def change(df):
+        order = list(range(len(df)))
+        order[a], order[b] = order[b], order[a]
+        return df.iloc[order].reset_index(drop=True)
+    return change
+
+
+@pytest.mark.parametrize("table, change, words", [
+    ("samples", _set("t_ns", 7, NAT), ("samples.parquet: t_ns: row 7", "NaT")),
+    ("samples", _set("t_ns", 5, np.nan), ("samples.parquet: t_ns: row 5", "nan is not a whole number")),
+    ("samples", _set("t_ns", 9, -300 * 10**9), ("samples.parquet: t_ns: row 9", "before the epoch")),
+    ("samples", _swap_rows(2, 6), ("samples.parquet: t_ns: row 4", "is not after row 2", "must increase")),
+    ("samples", _set("x_m", 11, np.nan), ("samples.parquet: x_m: row 11", "active satellite")),
+    ("samples", _set("vz_mps", 4, np.inf), ("samples.parquet: vz_mps: row 4", "inf")),
+    ("manoeuvres", _set("t_ns", 0, NAT), ("manoeuvres.parquet: t_ns: row 0", "NaT")),
+    ("samples", lambda df: df.assign(t_ns=df["t_ns"].astype("datetime64[ns]")),
+     ("samples.parquet: t_ns: must be integer nanoseconds", "datetime64")),
+])
+@pytest.mark.parametrize("what", ["oem", "opm"])
+def test_a_damaged_table_is_refused_naming_the_file_column_and_row(run_dir, tmp_path, table, change, words, what):
+    """A NaT, negative or repeated time, or a non-finite exported state: one line, nothing written (the export
+    once wrote 1677 epochs for NaT times)."""
+    copy = _tampered(run_dir, tmp_path, table, change)
+    with pytest.raises(KeepsimError) as e:
+        export_run(copy, **{f"{what}_dir": tmp_path / what})
+    text = _one_line(e)
+    assert text.startswith(str(copy)), text
+    for w in words:
+        assert w in text, text
+    assert not (tmp_path / what).exists()
+
+
+def test_a_damaged_manoeuvre_time_is_refused_for_the_csv_too(run_dir, tmp_path):
+    copy = _tampered(run_dir, tmp_path, "manoeuvres", _set("t_ns", 1, -1))
+    with pytest.raises(KeepsimError) as e:
+        export_run(copy, csv_path=tmp_path / "m.csv")
+    assert "manoeuvres.parquet: t_ns: row 1" in _one_line(e) and not (tmp_path / "m.csv").exists()
+
+
+def test_states_of_satellites_no_longer_active_may_be_nan(run_dir, tmp_path):
+    """Only exported rows must be finite: a re-entered satellite's NaN rows are left out, as before."""
+    def reentered(df):
+        df = df.copy()
+        last = df.index[df["sat_id"] == df["sat_id"].iloc[0]][-3:]
+        df.loc[last, "status"] = "reentered"
+        df.loc[last, ["x_m", "vx_mps"]] = np.nan
+        return df
+
+    written = export_run(_tampered(run_dir, tmp_path, "samples", reentered), opm_dir=tmp_path / "opm")
+    assert len(written["opm"]) == 2

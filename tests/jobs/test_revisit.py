@@ -16,8 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.core.errors import ScenarioError
-from sim.jobs.revisit import fly_plan, load_case, revisit_main, run_revisit
+import policies.plane_rotation.planner as planner
+from policies.plane_rotation import MeanElementTime
+from sim.core.constants import EARTH_RE_M
+from sim.core.errors import PlanError, ScenarioError
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_ALTITUDE_M
+from sim.jobs.cli import main
+from sim.jobs.revisit import fly_plan, load_case, plan_case, revisit_main, run_revisit, search_grid_s
 from sim.kernels.frames import eci_to_ecef, geocentric_lat_lon
 from sim.propagation.fleet import ForceModel, propagate_states
 
@@ -186,3 +191,129 @@ def test_a_variant_with_non_finite_results_fails_and_the_json_stays_valid(tmp_pa
     flown = [c for c in doc["cases"] if c["status"] != "infeasible"]
     assert flown and all(c["status"] == "failed" and c["dv_mps"] is None and "dv_mps" in c["message"]
                          for c in flown)
+
+
+# -- plausibility and bounded work (issue 17) -------------------------------------------------------------
+
+#: Bounds on the work of any accepted case, as the module docstring of sim.jobs.revisit states them.
+MAX_TIME_TABLE_SAMPLES = 30_000
+MAX_SEARCH_GRID_POINTS = 902
+
+
+def refused_by_cli(tmp_path, monkeypatch, capsys, text: str) -> str:
+    """Run ``keepsim revisit`` on a case that must be refused before any planning: exit 2, one line, no output."""
+    import sim.jobs.revisit as rv
+
+    monkeypatch.setattr(rv, "plan_case", lambda *a, **k: pytest.fail("planned a case that should be refused"))
+    rc = main(["revisit", str(write(tmp_path, text)), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.rstrip("\n").split("\n")
+    assert rc == 2 and len(err) == 1, err
+    assert not (tmp_path / "o").exists()
+    return err[0].removeprefix("keepsim revisit: ")
+
+
+def test_a_huge_thrust_is_refused_before_planning(tmp_path, monkeypatch, capsys):
+    """1e12 N once planned a 1.3 us burn in 10,000 integrator steps per burn (the burn clock t - t_on is resolved
+    only to 1e-12 s at t = 4,600 s): refused by the plausible thrust range."""
+    msg = refused_by_cli(tmp_path, monkeypatch, capsys, CASE.replace("thrust_n = 20000.0", "thrust_n = 1e12"))
+    assert msg.startswith("case.toml:9: satellite.thrust_n: must be in (0.0, 1000000.0] (N), got 1000000000000.0 (")
+    assert msg.endswith("(the largest upper-stage engines give about 1e5 N)")
+
+
+def test_a_thrust_acceleration_beyond_10_g_is_refused(tmp_path, monkeypatch, capsys):
+    """A plausible thrust on a tiny mass: the burn would again be shorter than the planner resolves."""
+    msg = refused_by_cli(tmp_path, monkeypatch, capsys, CASE.replace("mass_kg = 2000.0", "mass_kg = 1.0"))
+    assert msg.startswith("case.toml:9: satellite.thrust_n: thrust / mass must be <= 100 m/s^2, got 20000 m/s^2 (")
+    assert "time resolution of the planner's integration" in msg
+
+
+def test_the_thrust_acceleration_limit_still_plans(tmp_path):
+    """At 100 m/s^2 (2e5 N on 2 t) the burn is 6.4 s and the planner and the flight resolve it."""
+    case = load_case(write(tmp_path, CASE.replace("thrust_n = 20000.0", "thrust_n = 200000.0")))
+    plan = plan_case(case, "j2", 2)
+    meas = fly_plan(case, plan.t_on_s, plan.t_off_s, plan.thrust_sign, plan.t_encounter_s)
+    assert 1.0 < plan.burn_s < 10.0 and meas["miss_km"] < REPORT_MISS_KM
+
+
+@pytest.mark.parametrize("old, new, line, field, why", [
+    ("mu_m3ps2 = 3.986004418e14", "mu_m3ps2 = 398600.4418", 16, "model.mu_m3ps2", "in km^3/s^2 it is 398600.4"),
+    ("j2 = 1.08262668e-3", "j2 = 1.08262668", 18, "model.j2", "Earth's J2 is 1.0826e-3"),
+    ("earth_rotation_radps = 7.292115e-5", "earth_rotation_radps = 4.178e-3", 19, "model.earth_rotation_radps",
+     "in deg/s it is 4.178e-3"),
+    ("mass_kg = 2000.0", "mass_kg = 2e6", 8, "satellite.mass_kg", "the ISS 4.2e5 kg"),
+    ("mass_kg = 2000.0", "mass_kg = 1e-300", 8, "satellite.mass_kg", "chipsats weigh a few grams"),
+    ("isp_s = 320.0", "isp_s = 3.2e5", 10, "satellite.isp_s", "beyond any electric thruster"),
+])
+def test_implausible_model_and_thruster_are_refused_before_planning(tmp_path, monkeypatch, capsys, old, new, line,
+                                                                   field, why):
+    """mu in km^3/s^2 once took 5.9 GB in 28 s (a mean-element time table of 2.1e7 samples for a period 3e4 times
+    too long); each value is now refused by its plausible range, the reason at the end of the line."""
+    msg = refused_by_cli(tmp_path, monkeypatch, capsys, CASE.replace(old, new))
+    assert msg.startswith(f"case.toml:{line}: {field}: must be in ")
+    assert f", got {float(new.split(' = ')[1])!r} (" in msg and msg.endswith(")") and why in msg
+
+
+def test_earth_radius_in_km_is_refused(tmp_path, monkeypatch, capsys):
+    """Re = 6.4 km once reported a perfect miss (every sub-satellite point on a 6.4 km sphere is near the target)."""
+    msg = refused_by_cli(tmp_path, monkeypatch, capsys, CASE.replace("re_m = 6378137.0", "re_m = 6400.0"))
+    assert msg == ("case.toml:17: model.re_m: must be in [6300000.0, 6400000.0] (m), got 6400.0 "
+                   "(Earth's equatorial radius is 6378137 m; in km it is 6378.137)")
+
+
+@pytest.mark.parametrize("old, new, text", [
+    ("a_km = 6578.137", "a_km = 6478.137", "perigee altitude a (1 - e) - re must be >= 150 km, got 100 km ("),
+    ("e = 0.0", "e = 0.05", "perigee altitude a (1 - e) - re must be >= 150 km, got -128.907 km ("),
+    ("a_km = 6578.137", "a_km = 6578137.0", "altitude a - re must be <= 100000 km, got 6.57176e+06 km ("),
+])
+def test_the_orbit_altitude_is_that_of_the_scenarios(tmp_path, monkeypatch, capsys, old, new, text):
+    """The scenario's altitude range (perigee from 150 km, a - re up to 100,000 km): 100 km up, a perigee under
+    ground (e = 0.05 at 200 km) and a semi-major axis in metres are refused."""
+    msg = refused_by_cli(tmp_path, monkeypatch, capsys, CASE.replace(old, new))
+    assert msg.startswith(f"case.toml:3: satellite.a_km: {text}") and msg.endswith("is 550,000 km)")
+
+
+def test_the_altitude_limits_are_accepted(tmp_path):
+    for h_m in (MIN_ALTITUDE_M, MAX_ALTITUDE_M):
+        a_km = (EARTH_RE_M + h_m) / 1e3
+        case = load_case(write(tmp_path, CASE.replace("a_km = 6578.137", f"a_km = {a_km!r}")))
+        assert np.linalg.norm(case.state_eci[:3]) == pytest.approx(EARTH_RE_M + h_m, rel=1e-12)
+
+
+class _TableBuilt(Exception):
+    pass
+
+
+def test_the_largest_accepted_case_has_bounded_work(tmp_path, monkeypatch):
+    """Revolutions 50 of the longest orbit accepted (a - re = 100,000 km, e = 0.05, starting at apogee where h / r^2
+    is slowest, the lowest mu), the largest mass and a tiny thrust: the planner's time table and the search grid stay
+    within the bounds the module docstring states. The table is recorded, then planning is stopped."""
+    a_km = (EARTH_RE_M + MAX_ALTITUDE_M) / 1e3
+    text = (CASE.replace("a_km = 6578.137", f"a_km = {a_km!r}").replace("e = 0.0", "e = 0.05")
+            .replace("u_deg = 0.0", "u_deg = 180.0").replace("mass_kg = 2000.0", "mass_kg = 1e6")
+            .replace("thrust_n = 20000.0", "thrust_n = 1e-9").replace("revolutions = 1", "revolutions = 50")
+            .replace("mu_m3ps2 = 3.986004418e14", "mu_m3ps2 = 3.9e14"))
+    case = load_case(write(tmp_path, text))
+    samples = []
+
+    class Recorded(MeanElementTime):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            samples.append(self.samples)
+            raise _TableBuilt
+
+    monkeypatch.setattr(planner, "MeanElementTime", Recorded)
+    with pytest.raises(_TableBuilt):
+        plan_case(case, "j2", 2)
+    assert 500 * 50 < samples[0] <= MAX_TIME_TABLE_SAMPLES
+    horizon_s = 51.5 * 2.0 * math.pi * math.sqrt((a_km * 1e3) ** 3 / case.mu_m3ps2)
+    assert search_grid_s(0.0, horizon_s).size <= MAX_SEARCH_GRID_POINTS
+    assert search_grid_s(horizon_s - 1.0, horizon_s).size <= MAX_SEARCH_GRID_POINTS
+
+
+def test_the_lowest_thrust_on_the_largest_mass_is_infeasible_not_slow(tmp_path):
+    """The other end: 1e-9 N on 1e6 kg, 50 revolutions in LEO (and, on revolution 50, a target the track misses)."""
+    text = (CASE.replace("mass_kg = 2000.0", "mass_kg = 1e6").replace("thrust_n = 20000.0", "thrust_n = 1e-9"))
+    for revolutions, problem in ((1, "thrust_n"), (50, "target")):
+        case = load_case(write(tmp_path, text.replace("revolutions = 1", f"revolutions = {revolutions}")))
+        with pytest.raises(PlanError, match=problem):
+            plan_case(case, "j2", 2)

@@ -14,8 +14,10 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -351,3 +353,85 @@ def test_summary_json_is_strict_json(tmp_path, scn, monkeypatch):
 
     doc = json.loads((tmp_path / "run" / "summary.json").read_text(), parse_constant=no_constants)
     assert doc["undefined"] is None and doc["numpy"] == 1.5 and doc["far"] == [None] and summary == doc
+
+
+# -- the extra products of [output] formats follow the lifecycle ------------------------------------------------
+def _with_products(scn: Path) -> Path:
+    scn.write_text(scn.read_text() + 'formats = ["rerun", "oem"]\n')
+    return scn
+
+
+@pytest.mark.parametrize("point", ["finalize:2", "finalize:4", "finalize:6", "finalize:8"])
+def test_a_kill_while_finishing_resumes_with_every_product(tmp_path, scn, reference, point, monkeypatch):
+    """Killed before the commit point (the recording and OEM files staged or not) or after it: the resume
+    finishes with the reference tables, DIR/<name>.rrd and DIR/oem/<id>.oem, and nothing staged left over."""
+    monkeypatch.setattr(sim.jobs.rundir, "hard_exit", _kill)
+    monkeypatch.setenv("KEEPSIM_FAULT_AT", point)
+    out = tmp_path / "run"
+    with pytest.raises(Killed):
+        main(["run", str(_with_products(scn)), "--out", str(out)])
+    monkeypatch.delenv("KEEPSIM_FAULT_AT")
+    assert main(["run", "--resume", str(out)]) == 0
+    for name in TABLES:
+        pd.testing.assert_frame_equal(pd.read_parquet(out / f"{name}.parquet"),
+                                      pd.read_parquet(reference / f"{name}.parquet"))
+    assert (out / "lifecycle.rrd").is_file() and len(list((out / "oem").glob("*.oem"))) == 2
+    assert not list(out.rglob("*.partial")) and not (out / "finalize.json").exists()
+
+
+def test_a_new_run_removes_the_previous_runs_oem_files(tmp_path, scn):
+    out = tmp_path / "run"
+    assert main(["run", str(_with_products(scn)), "--out", str(out)]) == 0
+    (out / "oem" / "GONE-S01.oem").write_text("a satellite of an older run")
+    scn.write_text(scn.read_text().replace('formats = ["rerun", "oem"]', 'formats = ["oem"]'))
+    assert main(["run", str(scn), "--out", str(out)]) == 0
+    assert sorted(p.name for p in (out / "oem").iterdir()) == ["P1-S01.oem", "P2-S01.oem"]
+
+
+# -- the output size: printed before the run, refused beyond its bounds -------------------------------------------
+def test_the_run_prints_its_output_estimate_first(tmp_path, scn, capsys):
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--out", str(out)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    rows = int(re.fullmatch(r"lifecycle: 2 satellites over 0\.2 days sampled every 300 s: ([\d,]+) sample rows, "
+                            r"about [\d.]+ kB of samples\.parquet", first).group(1).replace(",", ""))
+    assert rows == N_SAMPLES == len(pd.read_parquet(out / "samples.parquet"))
+
+
+@pytest.mark.parametrize("patch, words", [
+    (None, ("more than the 2,000,000,000 rows a run may write",)),
+    ("disk", ("has 1 MB free",)),
+    ("memory", ("more than this machine's 1 MB",)),
+])
+def test_an_output_too_large_is_refused_before_the_run(tmp_path, small_scenario_file, patch, words, monkeypatch,
+                                                        capsys):
+    """One sample a second for 100 years is 6.3e9 rows (1.6 TB); the free space and the memory are bounds too."""
+    import shutil
+
+    import sim.jobs.outpaths
+
+    if patch is None:
+        scn = small_scenario_file(duration_days=36525.0, sample_step_s=1.0)
+    else:
+        scn = small_scenario_file(duration_days=30.0)
+    if patch == "disk":
+        monkeypatch.setattr(shutil, "disk_usage", lambda p: SimpleNamespace(free=10**6))
+    if patch == "memory":
+        monkeypatch.setattr(sim.jobs.outpaths, "_memory_bytes", lambda: 1e6)
+    err = _refused_before_work(["run", str(scn), "--out", str(tmp_path / "run")], monkeypatch, capsys,
+                               f"{scn}: output.sample_step_s: 2 satellites over", "sample rows", *words)
+    assert "raise [output] sample_step_s" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_product_paths_are_checked_before_the_run(tmp_path, scn, monkeypatch, capsys):
+    """DIR/<name>.rrd of formats = ["rerun"] and DIR/oem/ of ["oem"]: refused before anything is simulated."""
+    out = tmp_path / "run"
+    (out / "lifecycle.rrd").mkdir(parents=True)
+    (out / ".keepsim-run").write_text("{}")
+    _refused_before_work(["run", str(_with_products(scn)), "--out", str(out)], monkeypatch, capsys,
+                         f"{scn}: output.formats = ['rerun']: {out / 'lifecycle.rrd'}: is a directory")
+    (out / "lifecycle.rrd").rmdir()
+    (out / "oem").write_text("a file where the OEM directory goes")
+    _refused_before_work(["run", str(scn), "--out", str(out)], monkeypatch, capsys,
+                         f"{scn}: output.formats = ['oem']: {out / 'oem'}: exists and is a file")

@@ -5,10 +5,10 @@ and scipy's interpolation, which would slow down every command's start-up).
 """
 
 from sim.forces.atmosphere.base import Atmosphere, LocalFit, fit_log_density
-from sim.forces.atmosphere.exponential import ExponentialAtmosphere
+from sim.forces.atmosphere.exponential import ExponentialAtmosphere, implausible_density
 
-__all__ = ["Atmosphere", "LocalFit", "fit_log_density", "ExponentialAtmosphere", "NrlmsisAtmosphere",
-           "ValladoAtmosphere", "atmosphere_from_settings", "make_atmosphere"]
+__all__ = ["Atmosphere", "LocalFit", "fit_log_density", "ExponentialAtmosphere", "implausible_density",
+           "NrlmsisAtmosphere", "ValladoAtmosphere", "atmosphere_from_settings", "make_atmosphere"]
 
 _LAZY = {"NrlmsisAtmosphere": "sim.forces.atmosphere.nrlmsis", "ValladoAtmosphere": "sim.forces.atmosphere.vallado",
          "atmosphere_from_settings": "sim.forces.atmosphere.factory",

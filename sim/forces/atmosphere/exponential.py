@@ -1,12 +1,31 @@
-"""Exponential atmosphere ``rho = rho0 exp(-(h - h0)/H)`` (Vallado, 4th ed., eq. 8-33)."""
+"""Exponential atmosphere ``rho = rho0 exp(-(h - h0)/H)`` (Vallado, 4th ed., eq. 8-33), and the plausibility of
+its base density."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.forces.atmosphere.base import LocalFit
+from sim.forces.atmosphere.vallado import piecewise_density_kgpm3
+
+#: Largest factor between an exponential model's base density and Vallado's table 8-4 at its base altitude. The
+#: table is a mean atmosphere; NRLMSIS from solar minimum (F10.7 = 70) to a strong maximum (250) stays within
+#: a factor 10 of it up to 1,000 km, so 100 leaves a factor 10 of margin either way and still refuses a density
+#: written in g/cm^3 (1e-3 of the value) or 1000 times too large.
+MAX_DENSITY_FACTOR = 100.0
+
+
+def implausible_density(rho0_kgpm3: float, h0_m: float) -> str | None:
+    """``None`` if ``rho0`` is within :data:`MAX_DENSITY_FACTOR` of table 8-4 at ``h0``, else the message tail."""
+    ref = float(piecewise_density_kgpm3(h0_m))
+    if ref > 0 and math.isfinite(ref) and 1.0 / MAX_DENSITY_FACTOR <= rho0_kgpm3 / ref <= MAX_DENSITY_FACTOR:
+        return None
+    return (f"must be within a factor {MAX_DENSITY_FACTOR:g} of the mean atmosphere at the base altitude "
+            f"({h0_m / 1e3:g} km: {ref:.4g} kg/m^3, Vallado table 8-4), got {rho0_kgpm3:.6g} kg/m^3 "
+            "(a unit mistake in the density or the base altitude?)")
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,11 @@ Accepted specs (keys carry their unit; every key not listed is an error)::
      "cycle_min_epoch_utc": "2019-12-01T00:00:00Z", "ap": 15}                    # all optional
         ("ap": constant Ap; or "ap_min"/"ap_max": Ap following the cycle shape)
 
+The exponential model's keys must be plausible (:data:`sim.core.plausible.PLAUSIBLE`): ``h0_m`` from 0 to
+2,000 km, ``scale_height_m`` from 1 to 2,000 km, and ``rho0_kgpm3`` within a factor 100 of Vallado's table 8-4
+at ``h0_m`` (:func:`sim.forces.atmosphere.exponential.implausible_density`): outside, the value is far more
+likely written in another unit (km, g/cm^3) than a model of the Earth's atmosphere.
+
 Relative table paths are resolved against ``base_dir`` (the scenario file's folder) when given,
 else the working directory. Errors are :class:`sim.core.errors.ConfigError` (a ``ValueError``) with one
 line naming the field path, the unit and the value,
@@ -45,9 +50,10 @@ from typing import Protocol
 import numpy as np
 
 from sim.core.errors import ConfigError
+from sim.core.plausible import implausible
 from sim.core.time import parse_epoch_utc
 from sim.forces.atmosphere.base import Atmosphere
-from sim.forces.atmosphere.exponential import ExponentialAtmosphere
+from sim.forces.atmosphere.exponential import ExponentialAtmosphere, implausible_density
 from sim.forces.atmosphere.nrlmsis import MSIS_VERSIONS, NrlmsisAtmosphere
 from sim.forces.atmosphere.vallado import ValladoAtmosphere
 from sim.forces.solar_activity import (
@@ -107,6 +113,13 @@ class _Spec:
         if hi is not None and v > hi:
             self.fail(key, f"must be <= {hi:g} {unit}, got {v:g}")
         return v
+
+    def plausible(self, key: str, value_si: float, name: str) -> float:
+        """``value_si`` if it is within ``PLAUSIBLE[name]``, else fail on ``key`` with the range and the reason."""
+        tail = implausible(name, value_si)
+        if tail is not None:
+            self.fail(key, tail)
+        return value_si
 
     def integer(self, key: str, default: int, lo: int) -> int:
         v = self.spec.get(key, default)
@@ -196,10 +209,7 @@ def make_atmosphere(spec: dict, epoch: np.datetime64, source_name: str = DEFAULT
     model = s.text("model", choices=("exponential", "vallado", "nrlmsis"))
     if model == "exponential":
         s.check_keys(("model", "rho0_kgpm3", "h0_m", "scale_height_m"))
-        return ExponentialAtmosphere(
-            rho0_kgpm3=s.number("rho0_kgpm3", "kg/m^3", lo=0.0, lo_open=True, required=True),
-            h0_m=s.number("h0_m", "m", required=True),
-            scale_height_m=s.number("scale_height_m", "m", lo=0.0, lo_open=True, required=True))
+        return _exponential(s)
     if model == "vallado":
         s.check_keys(("model",))
         return ValladoAtmosphere()
@@ -227,6 +237,18 @@ def make_atmosphere(spec: dict, epoch: np.datetime64, source_name: str = DEFAULT
     return NrlmsisAtmosphere(epoch, source, band_inclination_rad=band, refresh_s=refresh,
                              ut_samples=s.integer("ut_samples", 1, 1), version=version,
                              f107_previous_day=s.boolean("f107_previous_day", True))
+
+
+def _exponential(s: _Spec) -> ExponentialAtmosphere:
+    """The exponential model of a spec, each key within its plausible range, the density checked at ``h0_m``."""
+    rho0 = s.number("rho0_kgpm3", "kg/m^3", lo=0.0, lo_open=True, required=True)
+    h0 = s.plausible("h0_m", s.number("h0_m", "m", required=True), "atmosphere_h0_m")
+    scale = s.number("scale_height_m", "m", lo=0.0, lo_open=True, required=True)
+    s.plausible("scale_height_m", scale, "scale_height_m")
+    tail = implausible_density(rho0, h0)
+    if tail is not None:
+        s.fail("rho0_kgpm3", tail)
+    return ExponentialAtmosphere(rho0_kgpm3=rho0, h0_m=h0, scale_height_m=scale)
 
 
 class AtmosphereSettings(Protocol):

@@ -88,7 +88,7 @@ def resolve_scenario(data: dict, source: str, base_dir: Path, hook: PolicyHook |
         v, tables = process(sec, raw, (sec.name,), ctx, errors)
         ctx[sec.name] = v
         out[sec.name] = (v, tables)
-    _expand_imports(out, ctx, errors)
+    _expand_imports(out, ctx, errors, _fleet_room(out, errors))
     _global_checks(out, errors)
     policy_configs = {}
     if "policy" in out:
@@ -114,12 +114,35 @@ def resolve_scenario(data: dict, source: str, base_dir: Path, hook: PolicyHook |
     return Scenario(source_path=source, **kwargs)
 
 
-def _expand_imports(out: dict, ctx: dict, errors: Collector) -> None:
+def _fleet_room(out: dict, errors: Collector) -> int:
+    """How many satellites the imports may add: :data:`MAX_FLEET_SATELLITES` less the shells' totals and the
+    explicit satellites, checked before any file is read or any satellite built.
+
+    Negative when the shells and the satellites alone exceed the bound; that is reported on the table that crosses
+    it, with the fleet's count (not when a shell's own total is already beyond it: that is its own message).
+    """
+    shells = [v.get("total") or 0 for v in out.get("shells") or []]
+    sats = out.get("satellites") or []
+    room = S.MAX_FLEET_SATELLITES - sum(shells) - len(sats)
+    if room >= 0 or max(shells, default=0) > S.MAX_FLEET_SATELLITES:
+        return room
+    counts = np.cumsum(shells + [1] * len(sats))
+    k = int(np.searchsorted(counts, S.MAX_FLEET_SATELLITES, side="right"))
+    where = ("shells", k, "total") if k < len(shells) else ("satellites", k - len(shells), "id")
+    errors.add(where, f"the fleet would have {int(counts[-1]):,} satellites ({sum(shells):,} in {len(shells)} "
+                      f"[[shells]], {len(sats):,} [[satellites]]): keepsim runs at most "
+                      f"{S.MAX_FLEET_SATELLITES:,} satellites")
+    return room
+
+
+def _expand_imports(out: dict, ctx: dict, errors: Collector, room: int) -> None:
     """Replace every valid ``[[imports]]`` table by explicit Cartesian satellites (:mod:`sim.io.imports`).
 
     The imported satellites are appended to ``satellites`` (osculating, ``element_set = "cartesian"``, the
     import's spacecraft keys) and ``imports`` is emptied, so the resolved scenario no longer needs the file.
     Problems are reported on the import's own keys; ``imports`` stays as given then (no "no satellites" error).
+    An import is refused whole when its objects do not fit in the ``room`` the fleet bound leaves (see
+    :func:`_fleet_room`; not reported again when the shells and satellites alone exceed it).
     """
 
     tables, sats = out.get("imports"), out.get("satellites")
@@ -139,6 +162,11 @@ def _expand_imports(out: dict, ctx: dict, errors: Collector) -> None:
         except ImportFileError as exc:
             errors.add(("imports", j) + exc.field, exc.message)
             continue
+        if len(states) > room:
+            if room >= 0:
+                errors.add(("imports", j, "file"), _too_many_imported(len(states), room, len(out.get("imports"))))
+            continue
+        room -= len(states)
         for st in states:
             sid = f"{v['id_prefix']}-{st.name}" if v.get("id_prefix") else st.name
             r, vel = st.state_eci[:3], st.state_eci[3:]
@@ -165,6 +193,13 @@ def _expand_imports(out: dict, ctx: dict, errors: Collector) -> None:
                          "r_eci_m": tuple(float(x) for x in r), "v_eci_mps": tuple(float(x) for x in vel)})
     if not any(p[:1] == ("imports",) for p, _, _ in errors.items):  # consumed: now explicit satellites
         out["imports"] = []
+
+
+def _too_many_imported(n_objects: int, room: int, n_imports: int) -> str:
+    """The message for an import of ``n_objects`` where the fleet bound leaves ``room``."""
+    return (f"{n_objects:,} objects, but the fleet has room for {room:,} more (keepsim runs at most "
+            f"{S.MAX_FLEET_SATELLITES:,} satellites: shells, satellites and {n_imports} [[imports]] together); "
+            "choose some with objects = [...]")
 
 
 #: Longest satellite id (or id prefix), characters: ids go into table columns, CCSDS headers and file names.

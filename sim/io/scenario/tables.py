@@ -51,6 +51,8 @@ def process(sec: S.Section, raw: dict, path: tuple, ctx: dict, errors: Collector
             continue
         if sec.open_tables and isinstance(raw[key], dict):
             tables[key] = raw[key]
+        elif key in dict(sec.removed):
+            errors.add(path + (key,), dict(sec.removed)[key])
         else:
             _unknown(errors, path + (key,), key, accepted)
     groups: dict[str, list[S.Field]] = {}

@@ -33,21 +33,16 @@ def describe(x) -> str:
     return name if isinstance(x, (list, dict)) else f"{name} {x!r}"
 
 
-def _fmt(x: float) -> str:
-    return f"{x:.10g}"
-
-
 def _bounds_text(f: S.Field, unit: S.Unit) -> str:
-    scale = f.unit.to_si / unit.to_si
-    lo = ("(", f.gt) if f.gt is not None else ("[", f.ge) if f.ge is not None else None
-    hi = (")", f.lt) if f.lt is not None else ("]", f.le) if f.le is not None else None
-    if lo and hi:
-        text = f"must be in {lo[0]}{_fmt(lo[1] * scale)}, {_fmt(hi[1] * scale)}{hi[0]}"
-    elif lo:
-        text = f"must be {'>' if lo[0] == '(' else '>='} {_fmt(lo[1] * scale)}"
-    else:
-        text = f"must be {'<' if hi[0] == ')' else '<='} {_fmt(hi[1] * scale)}"
+    interval = f.interval(f.unit.to_si / unit.to_si)
+    text = f"must be in {interval}" if interval[0] in "([" else f"must be {interval}"
     return text + (f" ({unit.label})" if unit.label else "")
+
+
+def _out_of_bounds(f: S.Field, unit: S.Unit, raw, index: int | None = None) -> Bad:
+    """The problem of a value outside the bounds of ``f``: the range, the value as written and the reason the range
+    has (``f.why``, the plausible range of :data:`sim.core.plausible.PLAUSIBLE`), if any."""
+    return Bad(f"{_bounds_text(f, unit)}, got {raw!r}" + (f" ({f.why})" if f.why else ""), index)
 
 
 def number_value(f: S.Field, raw, unit: S.Unit, index: int | None = None) -> float:
@@ -63,7 +58,7 @@ def number_value(f: S.Field, raw, unit: S.Unit, index: int | None = None) -> flo
     if not math.isfinite(x_si):
         raise Bad(f"must be a finite number, got {raw!r} (beyond the float range in {unit.si or 'SI'})", index)
     if not f.admits(x_si, f.unit.to_si):
-        raise Bad(f"{_bounds_text(f, unit)}, got {raw!r}", index)
+        raise _out_of_bounds(f, unit, raw, index)
     return x_si
 
 
@@ -96,7 +91,7 @@ def convert_value(f: S.Field, key: str, raw, ctx: dict):
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise Bad(f"must be an integer, got {describe(raw)}")
         if not f.admits(raw, f.unit.to_si):
-            raise Bad(f"{_bounds_text(f, unit)}, got {raw!r}")
+            raise _out_of_bounds(f, unit, raw)
         return raw
     if kind == "float":
         return number_value(f, raw, unit)

@@ -12,19 +12,28 @@ import re
 from collections.abc import Callable
 
 from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_ALTITUDE_M, PLAUSIBLE
+from sim.forces.atmosphere import implausible_density
 from sim.kernels.mean_elements import MAX_ECCENTRICITY
 
-#: Lowest altitude accepted for a shell or an explicit satellite (perigee), m.
-MIN_ALTITUDE_M = 150e3
-#: Largest altitude / semi-major axis accepted, km (beyond the Moon's distance), and satellites per shell.
-MAX_ALTITUDE_KM = 1e6
-MAX_SHELL_TOTAL = 100_000
+#: Most satellites in one run: shells, explicit satellites and imports together. A run's memory and time grow
+#: with it (the states, the tables, the screening); 100,000 is beyond every constellation filed.
+MAX_FLEET_SATELLITES = 100_000
 
 
 def propellant_below_mass(v: dict, ctx: dict) -> list:
     m, p = v.get("mass_kg"), v.get("propellant_kg")
     if m is not None and p is not None and not p < m:
         return [("propellant_kg", f"must be < mass_kg ({m:g} kg, the wet mass), got {p!r}")]
+    return []
+
+
+def thrust_acceleration(v: dict, ctx: dict) -> list:
+    """Thrust / wet mass within ``PLAUSIBLE["thrust_acceleration_mps2"]`` (finite burns of microseconds stall)."""
+    f, m = v.get("thrust_n"), v.get("mass_kg")
+    p = PLAUSIBLE["thrust_acceleration_mps2"]
+    if f is not None and m and not p.admits(f / m):
+        return [("thrust_n", f"thrust / mass_kg must be <= {p.hi:g} m/s^2, got {f / m:.6g} m/s^2 ({p.why})")]
     return []
 
 
@@ -59,7 +68,9 @@ def nonempty_id(key: str) -> Callable:
 
 
 def satellite_orbit(v: dict, ctx: dict) -> list:
-    re_m = (ctx.get("force_model") or {}).get("re_m") or EARTH_RE_M
+    """An explicit satellite's orbit is one keepsim keeps: a bound ellipse, its perigee (or its position) at least
+    :data:`MIN_ALTITUDE_M` up, ``a - Re`` (or ``|r| - Re``) at most :data:`MAX_ALTITUDE_M`, a non-zero velocity."""
+    re_m = _re_m(ctx)
     floor_km = MIN_ALTITUDE_M / 1e3
     out = []
     ex, ey = v.get("ex"), v.get("ey")
@@ -72,14 +83,37 @@ def satellite_orbit(v: dict, ctx: dict) -> list:
     if a is not None and e is not None and a * (1.0 - e) - re_m < MIN_ALTITUDE_M:
         hp_km = (a * (1.0 - e) - re_m) / 1e3
         out.append((key, f"perigee altitude a (1 - e) - Re must be >= {floor_km:g} km, got {hp_km:.6g} km"))
+    if key == "a_m" and a is not None and (problem := _too_high("a - Re", a - re_m)):
+        out.append((key, problem))
     r = v.get("r_eci_m")
     if r is not None and math.hypot(*r) - re_m < MIN_ALTITUDE_M:
         h_km = (math.hypot(*r) - re_m) / 1e3
         out.append(("r_eci_m", f"altitude |r| - Re must be >= {floor_km:g} km, got {h_km:.6g} km"))
+    elif r is not None and (problem := _too_high("altitude |r| - Re", math.hypot(*r) - re_m)):
+        out.append(("r_eci_m", problem))
     vel = v.get("v_eci_mps")
     if vel is not None and math.hypot(*vel) == 0.0:
         out.append(("v_eci_mps", "must not be zero"))
     return out
+
+
+def _too_high(what: str, h_m: float) -> str | None:
+    """The message for an altitude ``what`` of ``h_m`` above :data:`MAX_ALTITUDE_M` (the plausible range's top:
+    an ``a_km`` or ``r_eci_km`` written in metres), or None."""
+    if h_m <= MAX_ALTITUDE_M:
+        return None
+    return (f"{what} must be <= {MAX_ALTITUDE_M / 1e3:g} km, got {h_m / 1e3:.6g} km "
+            f"({PLAUSIBLE['altitude_m'].why})")
+
+
+def exponential_density(v: dict, ctx: dict) -> list:
+    """The base density of an exponential atmosphere against Vallado's table 8-4 at its base altitude (a density in
+    g/cm^3 or 1000 times too large is a unit mistake, :func:`sim.forces.atmosphere.implausible_density`)."""
+    rho0, h0 = v.get("rho0_kgpm3"), v.get("h0_m")
+    if rho0 is None or h0 is None:
+        return []
+    problem = implausible_density(rho0, h0)
+    return [] if problem is None else [("rho0_kgpm3", problem)]
 
 
 def near_circular(v: dict, ctx: dict) -> list:
@@ -91,6 +125,8 @@ def near_circular(v: dict, ctx: dict) -> list:
     elif v.get("ex") is not None and v.get("ey") is not None:
         key, e = "ex", math.hypot(v["ex"], v["ey"])
     elif v.get("r_eci_m") is not None and v.get("v_eci_mps") is not None:
+        if math.hypot(*v["r_eci_m"]) - _re_m(ctx) > MAX_ALTITUDE_M:
+            return []  # a position in metres under r_eci_km: satellite_orbit reports it
         mu = (ctx.get("force_model") or {}).get("mu_m3ps2") or EARTH_MU_M3PS2
         key, e = "v_eci_mps", osculating_eccentricity(v["r_eci_m"], v["v_eci_mps"], mu)
     if e is not None and e >= MAX_ECCENTRICITY and not (key == "ex" and e >= 1.0):  # that one: satellite_orbit

@@ -7,7 +7,10 @@ the README's reference of the format is generated from them (:func:`describe_mar
 Units live in the key names. A key is declared as users usually write it (``altitude_km``); its unit
 suffix (looked up in :data:`UNITS`) defines the unit, the loader converts the value to SI and stores it
 under the SI twin (``altitude_m``), which is accepted as input too (giving both is an error). Ranges
-and defaults are written in the declared unit. Keys without a known suffix are dimensionless.
+and defaults are written in the declared unit. Keys without a known suffix are dimensionless. The range of a
+physical quantity (mu, Re, the Earth's rotation, J2, altitudes, areas, mass, thrust, Isp, the exponential
+atmosphere) is its plausible range, :data:`sim.core.plausible.PLAUSIBLE`, shared with every other reader; a value
+outside it is refused with the reason (most likely a unit mistake).
 
 Validation that one field cannot do alone (propellant below the wet mass, planes dividing the total)
 is a *check*: a function ``check(v, ctx) -> [(si_key, message)]`` of the section's SI values ``v``
@@ -28,14 +31,14 @@ from sim.core.constants import (
     EARTH_ROTATION_RADPS,
     JULIAN_YEAR_S,
 )
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_ALTITUDE_M, PLAUSIBLE
 from sim.io.schema.checks import (
-    MAX_ALTITUDE_KM,
-    MAX_SHELL_TOTAL,
-    MIN_ALTITUDE_M,
+    MAX_FLEET_SATELLITES,
     at_most,
     cartesian_osculating,
     cycle_range,
     distinct_chief_deputy,
+    exponential_density,
     infer_element_set,
     near_circular,
     nonempty_id,
@@ -50,15 +53,17 @@ from sim.io.schema.checks import (
     satellite_orbit,
     shell_bias,
     sphere_replaces_box,
+    thrust_acceleration,
     walker_geometry,
     zonals_need_j2,
 )
 from sim.io.schema.types import KINDS, NO_UNIT, REQUIRED, UNITS, Field, Section, Unit, split_unit, unit_of
 
 __all__ = [
-    # building blocks (sim.io.schema.types), limits and the one public helper of the checks (sim.io.schema.checks)
+    # building blocks (sim.io.schema.types), limits (sim.core.plausible, sim.io.schema.checks) and the one public
+    # helper of the checks
     "KINDS", "NO_UNIT", "REQUIRED", "UNITS", "Field", "Section", "Unit", "split_unit", "unit_of",
-    "MAX_ALTITUDE_KM", "MAX_SHELL_TOTAL", "MIN_ALTITUDE_M", "osculating_eccentricity",
+    "MAX_ALTITUDE_M", "MAX_FLEET_SATELLITES", "MIN_ALTITUDE_M", "osculating_eccentricity",
     # the tables
     "SCENARIO", "FORCE_MODEL", "SPACECRAFT", "SHELLS", "PLANE_BIASES", "SATELLITES", "IMPORTS", "POLICY", "OUTPUT",
     "EXECUTION_ERRORS", "NAVIGATION", "FAULTS", "REENTRY", "SCREENING", "FORMATION", "SECTIONS",
@@ -67,6 +72,8 @@ __all__ = [
 
 # -- the tables ---------------------------------------------------------------------------------------
 F = Field
+#: Factor from km to m, for the plausible ranges (in SI) of keys declared in km.
+KM = UNITS["km"].to_si
 _EXP = (("atmosphere", ("exponential",)),)
 _MSIS = (("atmosphere", ("nrlmsis",)),)
 _WALKER = (("kind", ("walker-delta", "walker-star")),)
@@ -95,17 +102,21 @@ FORCE_MODEL = Section("force_model", "Gravity, drag, atmosphere and the Earth co
       choices=("numerical", "mean")),
     F("earth_shape", "str", "Altitude above a sphere of radius re_m or above the ellipsoid.", "sphere",
       choices=("sphere", "ellipsoid")),
-    F("mu_m3ps2", "float", "Earth's gravitational parameter.", EARTH_MU_M3PS2, gt=0),
-    F("re_m", "float", "Earth's equatorial radius.", EARTH_RE_M, gt=0),
-    F("j2_value", "float", "Value of the J2 coefficient (unnormalised).", EARTH_J2, ge=0, lt=0.1),
-    F("earth_rotation_radps", "float", "Earth's rotation rate.", EARTH_ROTATION_RADPS, ge=0),
+    F("mu_m3ps2", "float", "Earth's gravitational parameter.", EARTH_MU_M3PS2, **PLAUSIBLE["mu_m3ps2"].bounds()),
+    F("re_m", "float", "Earth's equatorial radius.", EARTH_RE_M, **PLAUSIBLE["re_m"].bounds()),
+    F("j2_value", "float", "Value of the J2 coefficient (unnormalised).", EARTH_J2, **PLAUSIBLE["j2"].bounds()),
+    F("earth_rotation_radps", "float", "Earth's rotation rate.", EARTH_ROTATION_RADPS,
+      **PLAUSIBLE["earth_rotation_radps"].bounds()),
     F("flattening", "float", "Ellipsoid flattening (earth_shape = 'ellipsoid').", EARTH_FLATTENING,
       ge=0, lt=0.1),
     F("atmosphere", "str", "Density model: exponential, vallado (piecewise exponential table) or nrlmsis.",
       "vallado", choices=("exponential", "vallado", "nrlmsis")),
-    F("rho0_kgpm3", "float", "Density at the base altitude h0.", REQUIRED, gt=0, when=_EXP),
-    F("h0_km", "float", "Base altitude of the exponential model.", REQUIRED, ge=0, when=_EXP),
-    F("scale_height_km", "float", "Scale height H of the exponential model.", REQUIRED, gt=0, when=_EXP),
+    F("rho0_kgpm3", "float", "Density at the base altitude h0 (within a factor 100 of Vallado's table 8-4 there).",
+      REQUIRED, gt=0, when=_EXP),
+    F("h0_km", "float", "Base altitude of the exponential model.", REQUIRED, when=_EXP,
+      **PLAUSIBLE["atmosphere_h0_m"].bounds(KM)),
+    F("scale_height_km", "float", "Scale height H of the exponential model.", REQUIRED, when=_EXP,
+      **PLAUSIBLE["scale_height_m"].bounds(KM)),
     F("solar_activity", "str", "Solar and geomagnetic input of NRLMSIS: constant values, a table file or a "
       "model solar cycle.", "constant", choices=("constant", "table", "cycle"), when=_MSIS),
     F("f107_sfu", "float", "Daily F10.7 solar flux.", 150.0, gt=0, le=1000,
@@ -129,7 +140,7 @@ FORCE_MODEL = Section("force_model", "Gravity, drag, atmosphere and the Earth co
       "ephemerides, sim.forces.third_body): any of \"sun\", \"moon\".", (), choices=("sun", "moon")),
     F("srp", "bool", "Solar radiation pressure on (cannonball: cr and srp_area_m2 of each spacecraft, conical "
       "Earth shadow, sim.forces.srp).", False),
-), checks=(zonals_need_j2, cycle_range))
+), checks=(zonals_need_j2, cycle_range, exponential_density))
 
 
 def _bias_fields(default, tail: str = "") -> tuple[Field, ...]:
@@ -156,35 +167,43 @@ def _bias_fields(default, tail: str = "") -> tuple[Field, ...]:
 
 SPACECRAFT = Section("spacecraft", "Defaults for every satellite (each may be overridden per shell or "
                      "satellite; the injection biases also per plane, in [[plane_biases]]).", (
-    F("mass_kg", "float", "Wet mass at the epoch (dry mass + propellant).", REQUIRED, gt=0),
-    F("drag_area_m2", "float", "Cross-section area facing the flow.", REQUIRED, ge=0),
+    F("mass_kg", "float", "Wet mass at the epoch (dry mass + propellant).", REQUIRED,
+      **PLAUSIBLE["mass_kg"].bounds()),
+    F("drag_area_m2", "float", "Cross-section area facing the flow.", REQUIRED, **PLAUSIBLE["area_m2"].bounds()),
     F("cd", "float", "Drag coefficient C_D.", 2.2, gt=0, le=10),
     F("cr", "float", "Radiation-pressure coefficient C_R of the cannonball model (1: absorbing, 2: mirror).",
       DEFAULT_CR, gt=0, le=3),
-    F("srp_area_m2", "float", "Cross-section area facing the Sun (default: drag_area_m2).", None, ge=0),
-    F("isp_s", "float", "Specific impulse of the thruster.", 220.0, gt=0),
+    F("srp_area_m2", "float", "Cross-section area facing the Sun (default: drag_area_m2).", None,
+      **PLAUSIBLE["area_m2"].bounds()),
+    F("isp_s", "float", "Specific impulse of the thruster.", 220.0, gt=0, **PLAUSIBLE["isp_s"].bounds()),
     F("propellant_kg", "float", "Propellant on board at the epoch (part of mass_kg).", REQUIRED, ge=0),
-    F("thrust_n", "float", "Thrust for finite burns (absent: impulsive burns).", None, gt=0),
+    F("thrust_n", "float", "Thrust for finite burns (absent: impulsive burns).", None, gt=0,
+      **PLAUSIBLE["thrust_n"].bounds()),
     F("ballistic_spread_frac", "float", "Half-width of the seeded uniform spread of C_D A / m per satellite.",
       0.0, ge=0, lt=1),
     F("injection_sigma_a_m", "float", "Seeded Gaussian injection error, semi-major axis (1 sigma).", 0.0, ge=0),
     F("injection_sigma_u_deg", "float", "Injection error, argument of latitude (1 sigma).", 0.0, ge=0, le=180),
-    F("injection_sigma_i_deg", "float", "Injection error, inclination (1 sigma).", 0.0, ge=0, le=180),
+    F("injection_sigma_i_deg", "float", "Injection error, inclination (1 sigma); an error that takes i past 0 or "
+      "180 deg is folded back (the same plane seen from its other node: the node and the argument of latitude turn "
+      "by 180 deg), so equatorial orbits take it whatever the seed.", 0.0, ge=0, le=180),
     F("injection_sigma_raan_deg", "float", "Injection error, right ascension of the node (1 sigma).", 0.0,
       ge=0, le=180),
     F("injection_sigma_e", "float", "Injection error, eccentricity vector components (1 sigma).", 0.0,
       ge=0, lt=1),
 ) + _bias_fields(0.0), required=True,
-    checks=(propellant_below_mass, at_most(("drag_area_m2", 1e6, 1.0, "m^2"),)))
+    checks=(propellant_below_mass, thrust_acceleration))
 
 SHELLS = Section("shells", "Generated constellations: Walker delta/star i:T/P/F shells, sun-synchronous "
                  "shells.", (
     F("kind", "str", "Pattern of the shell.", REQUIRED,
       choices=("walker-delta", "walker-star", "sun-synchronous")),
-    F("altitude_km", "float", "Altitude of the circular orbits above re_m.", REQUIRED, ge=MIN_ALTITUDE_M / 1e3),
-    F("inclination_deg", "float", "Inclination of every plane.", REQUIRED, ge=0, le=180, when=_WALKER),
+    F("altitude_km", "float", "Altitude of the circular orbits above re_m.", REQUIRED,
+      **PLAUSIBLE["altitude_m"].bounds(KM)),
+    F("inclination_deg", "float", "Inclination of every plane (0 and 180: equatorial).", REQUIRED, ge=0, le=180,
+      when=_WALKER),
     F("ltan_h", "float", "Local time of the ascending node.", REQUIRED, ge=0, lt=24, when=_SSO),
-    F("total", "int", "Number of satellites T.", REQUIRED, ge=1),
+    F("total", "int", f"Number of satellites T (the whole fleet, shells, satellites and imports together, is at "
+      f"most {MAX_FLEET_SATELLITES:,}).", REQUIRED, ge=1),
     F("planes", "int", "Number of orbital planes P.", REQUIRED, ge=1, when=_WALKER),
     F("planes", "int", "Number of orbital planes P.", 1, ge=1, when=_SSO),
     F("phasing", "int", "Walker phasing F, in 0..P-1.", 0, ge=0, when=_WALKER),
@@ -193,8 +212,8 @@ SHELLS = Section("shells", "Generated constellations: Walker delta/star i:T/P/F 
     F("alpha0_deg", "float", "Mean argument of latitude of the first slot of the first plane.", 0.0,
       ge=-360, le=360, when=_WALKER),
     F("id_prefix", "str", "Prefix of the generated satellite ids (default: from the shell's index)."),
-), array=True, inherit="spacecraft", checks=(walker_geometry, nonempty_id("id_prefix"), at_most(
-    ("total", MAX_SHELL_TOTAL, 1, ""), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")), shell_bias))
+), array=True, inherit="spacecraft", checks=(walker_geometry, nonempty_id("id_prefix"),
+                                            at_most(("total", MAX_FLEET_SATELLITES, 1, "")), shell_bias))
 
 PLANE_BIASES = Section("plane_biases", "Injection biases of one plane (or one slot) of a shell, a plane placed by its "
                        "own launch: each key given replaces the shell's value there, a slot's entry its plane's.", (
@@ -205,14 +224,16 @@ PLANE_BIASES = Section("plane_biases", "Injection biases of one plane (or one sl
       "plane).", None, ge=1),
 ) + _bias_fields(None, " (absent: the shell's)"), array=True, checks=(plane_bias,))
 
-SATELLITES = Section("satellites", "Explicit satellites in Keplerian, nonsingular or Cartesian elements.", (
+SATELLITES = Section("satellites", "Explicit satellites in Keplerian, nonsingular or Cartesian elements (counted in "
+                     f"the fleet's {MAX_FLEET_SATELLITES:,} at most, with the shells and the imports).", (
     F("id", "str", "Satellite id, unique in the scenario.", REQUIRED),
     F("elements", "str", "Whether the elements are mean (J2-averaged) or osculating.", "osculating",
       choices=("mean", "osculating")),
     F("element_set", "str", "Form of the elements (inferred from the keys given when absent).", REQUIRED,
       choices=("keplerian", "nonsingular", "cartesian")),
-    F("a_km", "float", "Semi-major axis (or give altitude_km).", None, gt=0, when=_KEP_NS),
-    F("altitude_km", "float", "a - re_m, instead of a_km.", None, ge=MIN_ALTITUDE_M / 1e3, when=_KEP_NS),
+    F("a_km", "float", f"Semi-major axis (or give altitude_km); a - re_m at most {MAX_ALTITUDE_M / KM:,g} km.", None,
+      gt=0, when=_KEP_NS),
+    F("altitude_km", "float", "a - re_m, instead of a_km.", None, when=_KEP_NS, **PLAUSIBLE["altitude_m"].bounds(KM)),
     F("e", "float", "Eccentricity.", REQUIRED, ge=0, lt=1, when=_KEP),
     F("ex", "float", "Eccentricity vector e cos(argp).", REQUIRED, gt=-1, lt=1, when=_NS),
     F("ey", "float", "Eccentricity vector e sin(argp).", REQUIRED, gt=-1, lt=1, when=_NS),
@@ -226,14 +247,12 @@ SATELLITES = Section("satellites", "Explicit satellites in Keplerian, nonsingula
     F("v_eci_mps", "floats", "Velocity in the inertial frame.", REQUIRED, length=3, when=_CART),
 ), array=True, inherit="spacecraft",
     one_of=((("a_km", "altitude_km"), True), (("mean_anomaly_deg", "true_anomaly_deg"), True)),
-    checks=(nonempty_id("id"), satellite_orbit, near_circular, cartesian_osculating,
-            at_most(("a_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km"), ("altitude_m", MAX_ALTITUDE_KM * 1e3, 1e3, "km")),
-            satellite_bias),
+    checks=(nonempty_id("id"), satellite_orbit, near_circular, cartesian_osculating, satellite_bias),
     prepare=infer_element_set,
     finish=satellite_finish)
 
 IMPORTS = Section("imports", "Satellites read from a TLE/3LE, CCSDS OMM or OEM file (Cartesian states at the "
-                  "epoch, see sim.io.imports).", (
+                  f"epoch, see sim.io.imports; counted in the fleet's {MAX_FLEET_SATELLITES:,} at most).", (
     F("file", "path", "TLE/3LE, OMM (KVN or XML) or OEM file (relative to the scenario).", REQUIRED),
     F("format", "str", "Format of the file (default: from its first keyword).", None, choices=("tle", "omm", "oem")),
     F("epoch_utc", "epoch", "Epoch at which the states are taken (default: the scenario epoch); a different "
@@ -248,12 +267,27 @@ POLICY = Section("policy", "The keeping policy that runs, and the sub-tables [po
     F("check_interval_s", "float", "Cadence of the policy checks (engine).", 86400.0, ge=1),
 ), open_tables=True, checks=(policy_kind,))
 
-OUTPUT = Section("output", "What is recorded.", (
+#: Products a run always writes (its record, read by --resume, compare and export): not listed in ``formats``.
+ALWAYS_WRITTEN = ("parquet", "summary")
+
+
+def extra_formats(v: dict, ctx: dict) -> list:
+    """``formats`` lists only the extra products: the tables and summary.json are always written."""
+    given = [f for f in v.get("formats") or () if f in ALWAYS_WRITTEN]
+    if not given:
+        return []
+    return [("formats", f"{given[0]!r} is always written (the Parquet tables and summary.json are the run's "
+                        "record): list only the extra products, 'rerun' or 'oem', or none")]
+
+
+OUTPUT = Section("output", "What is recorded: the samples' step and the extra products of the run.", (
     F("sample_step_s", "float", "Step of the sampled state tables.", 3600.0, ge=1),
-    F("record_mean_elements", "bool", "Also record mean elements.", False),
-    F("formats", "strs", "Recorders to run.", ("parquet", "summary"),
-      choices=("parquet", "summary", "rerun", "oem")),
-))
+    F("formats", "strs", "Extra products, besides the Parquet tables and summary.json (always written): "
+      "'rerun', the recording DIR/<name>.rrd (as --rrd, which wins); 'oem', CCSDS OEM files per satellite in "
+      "DIR/oem/ (as keepsim export DIR --oem DIR/oem), written when the run finishes.", (),
+      choices=("rerun", "oem") + ALWAYS_WRITTEN),
+), checks=(extra_formats,), removed=(("record_mean_elements", "removed: mean elements are always recorded "
+                                      "(samples.parquet columns mean_a_m ... mean_alpha_rad); delete this key"),))
 
 EXECUTION_ERRORS = Section("execution_errors", "Seeded errors of every executed burn.", (
     F("magnitude_sigma_frac", "float", "Relative 1-sigma error of the burn magnitude.", 0.0, ge=0, lt=1),
@@ -345,17 +379,17 @@ def _literal(x) -> str:
 
 
 def describe_markdown() -> str:
-    """The reference of the format as Markdown: one table per section (key, type, unit, default, doc)."""
+    """The reference of the format as Markdown: one table per section (key, type, unit, range, default, doc)."""
     out = []
     for s in SECTIONS:
         out += [f"### `{'[[' + s.name + ']]' if s.array else '[' + s.name + ']'}`", "", s.doc, "",
-                "| key | type | unit | default | description |", "|---|---|---|---|---|"]
+                "| key | type | unit | range | default | description |", "|---|---|---|---|---|---|"]
         for f in s.fields:
             twin = f" / `{f.si_key}`" if f.si_key != f.key else ""
             default = "required" if f.default is REQUIRED else _literal(f.default)
             cond = " Only when " + " and ".join(f"{k} = {' or '.join(map(repr, vs))}" for k, vs in f.when)
             doc = f.doc + (cond + "." if f.when else "")
-            out.append(f"| `{f.key}`{twin} | {f.kind} | {f.unit.label} | {default} | {doc} |")
+            out.append(f"| `{f.key}`{twin} | {f.kind} | {f.unit.label} | {f.interval()} | {default} | {doc} |")
         if s.inherit:
             out.append(f"\nEvery `[{s.inherit}]` key may be overridden here.")
         out.append("")

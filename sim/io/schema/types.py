@@ -79,6 +79,8 @@ class Field:
     when : ``((key, (values...)), ...)``: the key only applies when every listed earlier key of the same
         section has one of the values; it is rejected otherwise. A key may be declared twice with
         disjoint conditions (a different default per kind).
+    why : the reason for the bounds, added to the message of a value outside them (a plausible range of
+        :data:`sim.core.plausible.PLAUSIBLE`: ``**PLAUSIBLE["mu_m3ps2"].bounds()``).
     """
 
     key: str
@@ -92,6 +94,7 @@ class Field:
     choices: tuple = ()
     length: int | None = None
     when: tuple = ()
+    why: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -112,6 +115,19 @@ class Field:
         (``to_si = self.unit.to_si``, the factor the bounds are scaled by)."""
         return ((self.gt is None or x > self.gt * to_si) and (self.ge is None or x >= self.ge * to_si)
                 and (self.lt is None or x < self.lt * to_si) and (self.le is None or x <= self.le * to_si))
+
+    def interval(self, scale: float = 1.0) -> str:
+        """The bounds as text, times ``scale`` (``"(0, 36525]"``, ``">= 1"``; ``""`` when unbounded): the open
+        side of the strict bound where both are given."""
+        lo = ("(", self.gt) if self.gt is not None else ("[", self.ge) if self.ge is not None else None
+        hi = (")", self.lt) if self.lt is not None else ("]", self.le) if self.le is not None else None
+        if lo and hi:
+            return f"{lo[0]}{lo[1] * scale:.10g}, {hi[1] * scale:.10g}{hi[0]}"
+        if lo:
+            return f"{'>' if lo[0] == '(' else '>='} {lo[1] * scale:.10g}"
+        if hi:
+            return f"{'<' if hi[0] == ')' else '<='} {hi[1] * scale:.10g}"
+        return ""
 
     @property
     def input_keys(self) -> tuple[str, ...]:
@@ -136,6 +152,8 @@ class Section:
     prepare : ``prepare(raw) -> raw`` run before the fields (infer a key from the others).
     finish : ``finish(v, ctx)`` run after the checks, may rewrite SI values (``altitude -> a``).
     open_tables : sub-tables are kept as raw tables rather than rejected as unknown keys.
+    removed : ``((key, message), ...)``: keys no longer read; a file that has one gets its message (why it
+        went) rather than "unknown key".
     """
 
     name: str
@@ -149,6 +167,7 @@ class Section:
     prepare: Callable | None = None
     finish: Callable | None = None
     open_tables: bool = False
+    removed: tuple = ()
 
     def field_for(self, key: str) -> Field | None:
         """The first declared field that accepts ``key`` (either twin)."""

@@ -4,7 +4,8 @@
 :func:`export_main`; the CSV columns :data:`CSV_COLUMNS`, the file names
 :func:`safe_file_stem`; a run's OEM segments :func:`oem_segments`); :mod:`.oem` cuts the ephemeris into coast
 arcs that a reader can interpolate within a stated tolerance. Import from here
-(``from sim.jobs.export import export_run``), never from the modules: this face is the family's only entry
+(``from sim.jobs.export import export_run``; a run's ``[output] formats = ["oem"]`` uses :func:`oem_files`
+and :func:`oem_step_problem`), never from the modules: this face is the family's only entry
 (``tests/test_architecture.py``).
 """
 
@@ -14,7 +15,9 @@ from sim.jobs.export.job import (
     CSV_COLUMNS,
     export_main,
     export_run,
+    oem_files,
     oem_segments,
+    oem_step_problem,
     safe_file_stem,
 )
 
@@ -22,6 +25,8 @@ __all__ = [
     "CSV_COLUMNS",
     "export_main",
     "export_run",
+    "oem_files",
     "oem_segments",
+    "oem_step_problem",
     "safe_file_stem",
 ]

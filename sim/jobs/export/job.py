@@ -16,6 +16,11 @@ error between nodes is within ``--interp-tolerance-m`` (default 1 m); a run samp
 550 km for 1 m). ``--step S`` keeps samples S seconds apart. Samples of a satellite after it re-entered or
 failed are left out.
 
+Damaged tables (a tampered or foreign run directory) are refused with one line naming the file, the column and
+the first bad row (counting from 0): a ``t_ns`` that is NaT (int64 min), negative, past the end of the
+int64-nanosecond clock, or in ``samples.parquet`` not after the satellite's previous sample; a non-finite
+state (``x_m`` ... ``vz_mps``) of an active satellite (every row, without a ``status`` column).
+
 OPM (``--opm OUTDIR``): one file per satellite, ``OUTDIR/<id>.opm``: the state and mass at its first
 sample and one MANEUVER block per *executed* manoeuvre, in time order: ``MAN_EPOCH_IGNITION`` (epoch +
 ``t_ns``), ``MAN_DURATION`` (s, 0 for an impulse), ``MAN_DELTA_MASS`` (``mass_after - mass_before``, kg,
@@ -64,19 +69,30 @@ import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from sim.core.constants import EARTH_MU_M3PS2
 from sim.core.errors import KeepsimError
 from sim.core.time import parse_epoch_utc
 from sim.io.ccsds import Oem, OemSegment, Opm, OpmManeuver, format_ccsds_time, format_oem, format_opm
 from sim.jobs.arguments import DEFAULT_TOLERANCE_M, FRAMES
-from sim.jobs.export.oem import accurate_arc, arc_nodes, burn_impulses, propagate_gravity, thin_arc
+from sim.jobs.export.oem import (
+    ESTIMATE_MARGIN,
+    MAX_NODES,
+    accurate_arc,
+    arc_nodes,
+    burn_impulses,
+    choose_nodes,
+    max_step_s,
+    propagate_gravity,
+    thin_arc,
+)
 from sim.kernels.rotations import eme2000_to_teme_matrix
 from sim.record.parquet import read_table
 
 if TYPE_CHECKING:  # numpy is imported where used: building the CLI parser stays light
     import numpy as np
 
-__all__ = ["CSV_COLUMNS", "export_main", "export_run", "oem_segments", "opm_documents",
-           "safe_file_stem"]
+__all__ = ["CSV_COLUMNS", "export_main", "export_run", "oem_files", "oem_segments", "oem_step_problem",
+           "opm_documents", "safe_file_stem"]
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")
 CSV_COLUMNS = ("sat_id", "epoch_utc", "t_s", "t_ns", "type", "kind", "policy", "status", "dv_r_mps", "dv_t_mps",
@@ -133,6 +149,85 @@ def _table(run_dir: Path, name: str, need: tuple):
     if len(df) and missing:
         raise KeepsimError(f"{run_dir / (name + '.parquet')}: {missing[0]}: missing column")
     return df
+
+
+def _first_bad_time(t, epoch_ns: int) -> tuple[int | None, str] | None:
+    """``(row, why)`` of the first ``t_ns`` that is not a time on keepsim's clock after the epoch (row None: the
+    column is not numbers), or None."""
+    import numpy as np
+
+    t = np.asarray(t)
+    if t.dtype.kind == "f":
+        bad = ~np.isfinite(t) | (t != np.round(t))
+        if bad.any():
+            k = int(np.argmax(bad))
+            return k, f"{float(t[k])!r} is not a whole number of nanoseconds"
+        t = t.astype(np.int64)
+    elif t.dtype.kind not in "iu":
+        return None, f"must be integer nanoseconds after the epoch, got {t.dtype} values"
+    t = t.astype(np.int64)
+    late = np.iinfo(np.int64).max - epoch_ns  # datetime64[ns] ends 2262-04-11
+    bad = (t < 0) | (t > late)
+    if not bad.any():
+        return None
+    k = int(np.argmax(bad))
+    if t[k] == np.iinfo(np.int64).min:
+        return k, "NaT (int64 min), not a time"
+    if t[k] < 0:
+        return k, f"{int(t[k])} ns is before the epoch"
+    return k, f"{int(t[k])} ns is after 2262-04-11, the end of the int64-nanosecond clock"
+
+
+def _first_repeat(t_ns, sat_id) -> tuple[int, int] | None:
+    """``(row, previous row)`` of the first time that is not after the previous one of its satellite, or None."""
+    import numpy as np
+    import pandas as pd
+
+    codes = pd.factorize(sat_id)[0]
+    order = np.argsort(codes, kind="stable")  # each satellite's rows, in table order
+    t, c = np.asarray(t_ns, dtype=np.int64)[order], codes[order]
+    bad = (c[1:] == c[:-1]) & (t[1:] <= t[:-1])
+    if not bad.any():
+        return None
+    rows = order[1:][bad]
+    j = int(np.argmin(rows))
+    return int(rows[j]), int(order[:-1][bad][j])
+
+
+def _check_times(path: Path, df, epoch_ns: int, increasing: bool) -> None:
+    """Refuse a table (a tampered or foreign run directory) whose ``t_ns`` holds NaT, negative times or, with
+    ``increasing``, a time not after its satellite's previous one: one line naming the file and the row."""
+    if not len(df):
+        return
+    bad = _first_bad_time(df["t_ns"].to_numpy(), epoch_ns)
+    if bad is not None:
+        where = "" if bad[0] is None else f" row {bad[0]} (counting from 0):"
+        raise KeepsimError(f"{path}: t_ns:{where} {bad[1]}; the table is damaged")
+    repeat = _first_repeat(df["t_ns"].to_numpy(), df["sat_id"].to_numpy()) if increasing else None
+    if repeat is not None:
+        k, j = repeat
+        raise KeepsimError(f"{path}: t_ns: row {k} (counting from 0): {int(df['t_ns'].iloc[k])} ns is not after "
+                           f"row {j} of satellite {df['sat_id'].iloc[k]!s} ({int(df['t_ns'].iloc[j])} ns); a "
+                           "satellite's samples must increase in time, the table is damaged")
+
+
+def _check_states(path: Path, samples) -> None:
+    """Refuse a non-finite state in a row that is exported (an active satellite's; every row without a
+    ``status`` column): one line naming the file, the column and the first such row."""
+    import numpy as np
+
+    for col in STATE_COLUMNS:
+        if not np.issubdtype(samples[col].dtype, np.number):
+            raise KeepsimError(f"{path}: {col}: must be numbers, got {samples[col].dtype} values")
+    x = samples[list(STATE_COLUMNS)].to_numpy(float)
+    bad = ~np.isfinite(x)
+    if "status" in samples.columns:
+        bad &= (samples["status"] == "active").to_numpy()[:, None]
+    if bad.any():
+        k = int(np.argmax(bad.any(axis=1)))
+        c = int(np.argmax(bad[k]))
+        raise KeepsimError(f"{path}: {STATE_COLUMNS[c]}: row {k} (counting from 0): {float(x[k, c])!r} in an active "
+                           "satellite's state; the table is damaged")
 
 
 def _times(epoch: np.datetime64, t_ns) -> np.ndarray:
@@ -313,12 +408,76 @@ class _Staged:
                 pass
 
 
+def _read_checked(run: Path, epoch: np.datetime64, samples_too: bool) -> tuple:
+    """The run's manoeuvres (and samples) with their times and exported states checked (damaged tables refused)."""
+    import numpy as np
+
+    epoch_ns = int(np.datetime64(epoch, "ns").astype(np.int64))
+    manoeuvres = _table(run, "manoeuvres", _MAN_NEED)
+    _check_times(run / "manoeuvres.parquet", manoeuvres, epoch_ns, increasing=False)  # any order: sorted on use
+    if not samples_too:
+        return manoeuvres, None
+    samples = _table(run, "samples", ("t_ns", "sat_id") + STATE_COLUMNS)
+    if not len(samples):
+        raise KeepsimError(f"{run / 'samples.parquet'}: no samples to export")
+    _check_times(run / "samples.parquet", samples, epoch_ns, increasing=True)
+    _check_states(run / "samples.parquet", samples)
+    return manoeuvres, samples
+
+
+def oem_files(run_dir, samples, manoeuvres, oem_dir, *, frame: str = "TEME", split: bool = True,
+              tolerance_m: float = DEFAULT_TOLERANCE_M, step_s: float | None = None) -> list[tuple[Path, str]]:
+    """``[(OEM_DIR/<id>.oem, text), ...]``: the OEM files of a run directory's tables (module docstring), all
+    computed before any is written (a refusal leaves nothing behind); ``samples`` and ``manoeuvres`` as read
+    (and checked) from ``run_dir``, whose ``scenario.toml`` gives the epoch and the force model."""
+    import numpy as np
+
+    run = Path(run_dir)
+    epoch = _run_epoch(run)
+    created = np.datetime64("now", "ns")
+    used: set = set()
+    out = []
+    for sid, segs in oem_segments(samples, manoeuvres, epoch, frame=frame, split=split, tolerance_m=tolerance_m,
+                                  step_s=step_s, **_gravity(run)).items():
+        note = f"keepsim export of run {run.name}: satellite {sid}, REF_FRAME {frame} (see keepsim export docs)"
+        out.append((Path(oem_dir) / f"{safe_file_stem(sid, used)}.oem",
+                    format_oem(Oem(tuple(segs), creation_date=created, comments=(note,)), time_decimals=9)))
+    return out
+
+
+def oem_step_problem(ids, states, sample_step_s: float, tolerance_m: float = DEFAULT_TOLERANCE_M) -> str | None:
+    """Why OEM files of a fleet sampled every ``sample_step_s`` would be refused, or None: the satellite with
+    the lowest perigee (whose states interpolate worst) checked as :func:`sim.jobs.export.oem.accurate_arc`
+    checks an arc. ``states`` (n, 6) inertial, m and m/s; unbound orbits are left to the run."""
+    import numpy as np
+
+    x = np.asarray(states, dtype=float).reshape(-1, 6)
+    r, v = np.linalg.norm(x[:, :3], axis=1), np.linalg.norm(x[:, 3:], axis=1)
+    energy = 0.5 * v**2 - EARTH_MU_M3PS2 / r
+    h2 = np.sum(np.cross(x[:, :3], x[:, 3:]) ** 2, axis=1)
+    a = np.where(energy < 0, -EARTH_MU_M3PS2 / (2.0 * np.where(energy < 0, energy, -1.0)), np.inf)
+    e = np.sqrt(np.clip(1.0 - h2 / (EARTH_MU_M3PS2 * a), 0.0, None))
+    perigee = np.where(energy < 0, a * (1.0 - e), np.inf)
+    if not np.isfinite(perigee).any():
+        return None
+    k = int(np.argmin(perigee))
+    budget = tolerance_m / ESTIMATE_MARGIN
+    nodes, err = choose_nodes(x[k], float(sample_step_s), budget, MAX_NODES)
+    if nodes is not None:
+        return None
+    ok = max_step_s(x[k], budget)
+    return (f"satellite {ids[k]}: states {sample_step_s:g} s apart interpolate to {err:.3g} m at best (Hermite, "
+            f"up to {MAX_NODES} nodes), above the OEM tolerance of {tolerance_m:g} m / {ESTIMATE_MARGIN:g} "
+            f"(margin); set sample_step_s <= {math.floor(ok):g} s")
+
+
 def export_run(run_dir, *, oem_dir=None, opm_dir=None, csv_path=None, frame: str = "TEME",
                split: bool = True, tolerance_m: float = DEFAULT_TOLERANCE_M, step_s: float | None = None) -> dict:
     """Export a run directory; returns ``{"oem": [paths], "opm": [...], "csv": [path]}`` for what was asked.
 
     Raises :class:`KeepsimError` (one line naming the file or option) for a missing/unreadable run, an empty
-    run, or an output that cannot be written.
+    run, a damaged table (a ``t_ns`` that is NaT, negative or, in the samples, not increasing per satellite; a
+    non-finite state of an active satellite), or an output that cannot be written.
     """
     import numpy as np
 
@@ -330,27 +489,18 @@ def export_run(run_dir, *, oem_dir=None, opm_dir=None, csv_path=None, frame: str
     if not run.is_dir():
         raise KeepsimError(f"{run}: not a directory")
     epoch = _run_epoch(run)
-    manoeuvres = _table(run, "manoeuvres", _MAN_NEED)
+    manoeuvres, samples = _read_checked(run, epoch, oem_dir is not None or opm_dir is not None)
     written: dict[str, list[Path]] = {}
     created = np.datetime64("now", "ns")
-    if oem_dir is not None or opm_dir is not None:
-        samples = _table(run, "samples", ("t_ns", "sat_id") + STATE_COLUMNS)
-        if not len(samples):
-            raise KeepsimError(f"{run / 'samples.parquet'}: no samples to export")
     staged = _Staged()
     try:
         if oem_dir is not None:
-            used: set = set()
-            for sid, segs in oem_segments(samples, manoeuvres, epoch, frame=frame, split=split,
-                                                   tolerance_m=tolerance_m, step_s=step_s,
-                                                   **_gravity(run)).items():
-                path = Path(oem_dir) / f"{safe_file_stem(sid, used)}.oem"
-                note = f"keepsim export of run {run.name}: satellite {sid}, REF_FRAME {frame} (see keepsim export docs)"
-                staged.write(path, format_oem(Oem(tuple(segs), creation_date=created, comments=(note,)),
-                                              time_decimals=9))
+            for path, text in oem_files(run, samples, manoeuvres, oem_dir, frame=frame, split=split,
+                                        tolerance_m=tolerance_m, step_s=step_s):
+                staged.write(path, text)
                 written.setdefault("oem", []).append(path)
         if opm_dir is not None:
-            used = set()
+            used: set = set()
             for sid, opm in opm_documents(samples, manoeuvres, epoch, frame=frame).items():
                 path = Path(opm_dir) / f"{safe_file_stem(sid, used)}.opm"
                 staged.write(path, format_opm(dataclasses.replace(opm, creation_date=created), time_decimals=9))
@@ -364,4 +514,3 @@ def export_run(run_dir, *, oem_dir=None, opm_dir=None, csv_path=None, frame: str
         where = exc.filename or (staged.files[-1][1] if staged.files else run)
         raise KeepsimError(f"{where}: cannot write the export ({exc.strerror or exc})") from None
     return written
-
