@@ -141,6 +141,7 @@ def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
         "along_track_box_m": box,
         "time_in_box_fraction": float(np.mean(tib)) if tib else None,
         "reentered": int(summary["totals"].get("n_reentered", 0)),
+        "propellant_exhausted": int(summary["totals"].get("n_propellant_exhausted", 0)),
     }
 
 

@@ -79,11 +79,15 @@ def satellite_biases(craft: Sequence, where: Sequence[str], shell_of: np.ndarray
     bias = np.array([[getattr(c, key) or 0.0 for key, _ in BIAS_KEYS] for c in craft], dtype=float).reshape(n, 6)
     source = np.array([[w] * 6 for w in where], dtype=object).reshape(n, 6)
     shell_of, plane_of, slot_of = (np.asarray(x, dtype=int) for x in (shell_of, plane_of, slot_of))
+    members: dict[tuple, list[int]] = {}  # (shell, plane) and (shell, plane, slot), 0-based -> satellites
+    if len(plane_biases):
+        for i, (sh, pl, sl) in enumerate(zip(shell_of.tolist(), plane_of.tolist(), slot_of.tolist(), strict=True)):
+            members.setdefault((sh, pl), []).append(i)
+            members.setdefault((sh, pl, sl), []).append(i)
     # a plane's entries first, so that a slot's entry overrides its plane's
     for j, entry in sorted(enumerate(plane_biases), key=lambda item: item[1].slot is not None):
-        hit = (shell_of == entry.shell - 1) & (plane_of == entry.plane - 1)
-        if entry.slot is not None:
-            hit &= slot_of == entry.slot - 1
+        group = (entry.shell - 1, entry.plane - 1) + (() if entry.slot is None else (entry.slot - 1,))
+        hit = np.array(members.get(group, ()), dtype=int)
         for col, (key, _) in enumerate(BIAS_KEYS):
             value = getattr(entry, key)
             if value is not None:

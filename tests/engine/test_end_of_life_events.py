@@ -179,6 +179,8 @@ def test_summary_and_report_say_when_a_satellite_ran_dry(tmp_path, propellant_kg
     lines = summary_lines(summary)
     assert all("ran dry day" in line for line in lines if line.startswith("P"))
     assert any(line.startswith("2 satellites ran out of propellant") for line in lines)
+    row = run_row(summary, out, key="k", sample=0, policy="deadband", seed=5, fidelity="numerical", params={})
+    assert row["n_propellant_exhausted"] == 2  # the sweep's table has them too
 
 
 def test_a_satellite_that_reentered_is_not_reported_in_its_box(tmp_path):
@@ -199,3 +201,4 @@ def test_a_satellite_that_reentered_is_not_reported_in_its_box(tmp_path):
     assert all("reentered day" in line for line in summary_lines(summary) if line.startswith("P"))
     row = run_row(summary, out, key="k", sample=0, policy="deadband", seed=5, fidelity="numerical", params={})
     assert row["n_reentered"] == 2 and row["n_sats_out_of_box"] == 2  # the sweep's table counts them out
+    assert row["n_propellant_exhausted"] == 0

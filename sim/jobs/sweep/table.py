@@ -17,6 +17,7 @@ in the key's unit):
 ``propellant_used_kg``         propellant of the fleet
 ``n_manoeuvres``, ``n_executed``, ``n_refused``   manoeuvre counts
 ``n_reentered``                satellites re-entered
+``n_propellant_exhausted``     satellites that ran out of propellant (then drifted freely)
 ``n_sats_out_of_box``          satellites that left a box of the policy after acquiring it (or never
                                acquired it)
 ``min_time_in_box_fraction``   smallest fraction of samples in the box after acquisition (NaN: no boxes)
@@ -52,7 +53,7 @@ def row_schema(param_types: dict[str, str]):
     cols += [(f"dv_sat_p{p}_mps", f64) for p in PERCENTILES] + [("dv_sat_max_mps", f64)]
     cols += [("sat_dv_mps", pa.list_(f64)), ("drag_dv_mps", f64), ("propellant_used_kg", f64),
              ("n_manoeuvres", i64), ("n_executed", i64), ("n_refused", i64), ("n_reentered", i64),
-             ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64), ("max_abs_dev_along_track_m", f64),
+             ("n_propellant_exhausted", i64), ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64), ("max_abs_dev_along_track_m", f64),
              ("n_conjunctions", i64), ("wall_time_s", f64)]
     types = {"float": f64, "int": i64, "bool": pa.bool_(), "str": pa.string()}
     cols += [(name, types[t]) for name, t in param_types.items()]
@@ -89,6 +90,7 @@ def run_row(summary: dict, run_dir: str | Path, *, key: str, sample: int, policy
         "propellant_used_kg": float(sum(s["propellant_used_kg"] for s in sats)),
         "n_manoeuvres": int(t["n_manoeuvres"]), "n_executed": int(t["n_executed"]),
         "n_refused": int(t["n_refused"]), "n_reentered": int(t["n_reentered"]),
+        "n_propellant_exhausted": int(t.get("n_propellant_exhausted", 0)),
         "n_sats_out_of_box": int(sum(1 for s in sats if s.get("time_in_box_fraction") is not None
                                      and s["time_in_box_fraction"] < 1.0)),
         "min_time_in_box_fraction": float(min(tib)) if tib else float("nan"),
@@ -181,6 +183,7 @@ def summarise_sweep(df, policies: list[str], meta: dict) -> dict:
                     "sat_dv_per_year_mps": _pcts(pooled),
                     "n_manoeuvres_per_run": float(g["n_manoeuvres"].mean()) if len(g) else None,
                     "n_reentered": int(g["n_reentered"].sum()),
+                    "n_propellant_exhausted": int(g["n_propellant_exhausted"].sum()),
                     "n_sats_out_of_box": int(g["n_sats_out_of_box"].sum()),
                     "n_conjunctions": int(g["n_conjunctions"].sum()),
                     "fidelity": sorted(set(g["fidelity"]))}
