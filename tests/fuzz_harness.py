@@ -1,6 +1,6 @@
 """Fuzzing keepsim's input readers: mutated scenario TOML, ``propagate`` JSON, ``pc`` case JSON, ``revisit`` TOML.
 
-Four targets, each a ``check_<target>(data: bytes, workdir) -> Outcome`` and a hypothesis strategy of
+Four targets of mutated inputs, each a ``check_<target>(data: bytes, workdir) -> Outcome`` and a hypothesis strategy of
 mutated inputs (:data:`STRATEGIES`):
 
 - ``scenario``: the bundled scenarios and ``tests/scenarios_ok`` (plus one with ``[[imports]]`` of a TLE and
@@ -35,6 +35,26 @@ one line naming the option or path) with what was there unchanged. ``nested`` pu
 30,000 deep into the inputs of the four readers, under their own oracles. ``finalize`` kills a small run at a
 named step (``KEEPSIM_FAULT_AT``, finalisation included; sometimes its resume too, sometimes by SIGTERM) and
 resumes: exit 0 with the tables of an uninterrupted run, or exit 2 with one clear line; anything else is FAIL.
+
+Two more (:data:`INPUT_CLASS_TARGETS`, :func:`input_class_strategies`) cover what users get wrong and what they ask
+too much of. ``units`` changes ONE physical value of a base input of the four readers the way units go wrong (km for
+m and back, km^3/s^2 for mu, deg/s for rad/s, deg for rad and back, cm^2 for m^2, g/cm^3 and x1e3 densities, km/s
+for m/s, grams, mN, percent; a number written as a string; :data:`UNIT_MISTAKES`). Its oracle: the reader's own
+(above), and a rejection must have a line naming the field changed (``<...>.<key>: ...``, its twin in another unit,
+or ``<key> = <value>`` quoted by a check across fields); an acceptance is FAIL unless the value is inside
+:data:`sim.core.plausible.PLAUSIBLE` for its quantity (:data:`PLAUSIBLE_KEYS`; a density: within the table's band at
+its base altitude) and the input is physically sane: every orbit bound, its perigee at least :data:`MIN_PERIGEE_M`
+above Re (150 km for a scenario's built fleet, 100 km for ``propagate`` and ``pc`` states and the revisit case's
+``a - Re``) and its position below :data:`sim.core.plausible.MAX_ALTITUDE_M`; an accepted string is FAIL.
+
+``sizes`` asks for huge work (run spans and ``--years``, ``sample_step_s = 1`` over 100 years, many shells of
+100,000 satellites, a duplicate id against a large shell, ``propagate`` durations, output steps and satellite
+counts, revisit thrust, mu and Re, ``screen --days``) through the real CLI in a child process (:func:`run_watched`:
+its own session, ``RLIMIT_AS`` and ``RLIMIT_FSIZE``, its CPU time and resident set polled). Its oracle: within
+:data:`SIZE_TIME_LIMIT_S` of CPU time and a growth of the peak resident set of at most :data:`SIZE_MEMORY_GROWTH_B`,
+exit 2 with one line ``keepsim <cmd>: ...`` naming the knob (:data:`KNOB_NAMES`), or exit 0 (for ``run``: its first
+checkpoint reached, ``KEEPSIM_FAULT_AT=flush:1``, the work started) only for a request within what keepsim states it
+does (:func:`must_refuse`); a kill by the watchdog or a signal, exit 1, or an accepted huge request is FAIL.
 """
 
 from __future__ import annotations
@@ -405,6 +425,11 @@ def _fail(target, why, t0, data: bytes = b"") -> Outcome:
 
 def check_scenario(data: bytes, workdir: Path) -> Outcome:
     """Load + build one scenario; see the module docstring for the oracle."""
+    return _scenario_result(data, workdir)[0]
+
+
+def _scenario_result(data: bytes, workdir: Path) -> tuple[Outcome, object]:
+    """The outcome of :func:`check_scenario` and the built setup (``None`` unless accepted)."""
     from sim.core.errors import KeepsimError
     from sim.jobs.assemble import build_setup
     from sim.jobs.run import load_run_scenario
@@ -417,21 +442,22 @@ def check_scenario(data: bytes, workdir: Path) -> Outcome:
         with _time_limit(TIME_LIMIT_S):
             setup = build_setup(load_run_scenario(path))
     except _TimeLimit:
-        return _fail("scenario", f"no answer within {TIME_LIMIT_S:g} s", t0)
+        return _fail("scenario", f"no answer within {TIME_LIMIT_S:g} s", t0), None
     except (KeepsimError, ValueError) as exc:
         lines = str(exc).split("\n")
         roots = _scenario_roots() | _top_keys(data)
         bad = [ln for ln in lines if not _scenario_line_ok(ln, src, roots)]
         if bad:
             return _fail("scenario", f"{type(exc).__name__} line not '<file>:<line>: <field>: <message>': {bad[0]!r}",
-                         t0)
-        return Outcome("scenario", "rejected", str(exc), time.perf_counter() - t0)
+                         t0), None
+        return Outcome("scenario", "rejected", str(exc), time.perf_counter() - t0), None
     except Exception as exc:  # noqa: BLE001 - this is what the fuzz looks for
-        return _fail("scenario", f"unhandled {type(exc).__name__}: {exc}\n{traceback.format_exc(limit=-4)}", t0)
+        trace = traceback.format_exc(limit=-4)
+        return _fail("scenario", f"unhandled {type(exc).__name__}: {exc}\n{trace}", t0), None
     garbage = _garbage(setup)
     if garbage:
-        return _fail("scenario", f"accepted but {garbage}", t0)
-    return Outcome("scenario", "accepted", f"{len(setup.fleet.ids)} satellites", time.perf_counter() - t0)
+        return _fail("scenario", f"accepted but {garbage}", t0), None
+    return Outcome("scenario", "accepted", f"{len(setup.fleet.ids)} satellites", time.perf_counter() - t0), setup
 
 
 def _garbage(setup) -> str | None:
@@ -886,3 +912,570 @@ CHECKS.update({"outpath": check_outpath, "nested": check_nested, "finalize": che
 def lifecycle_strategies(workdir: Path) -> dict:
     """The input strategies of :data:`LIFECYCLE_TARGETS`."""
     return {"outpath": outpath_inputs(), "nested": nested_inputs(Path(workdir)), "finalize": finalize_inputs()}
+
+
+# ============================================================================================ unit mistakes
+# The ``units`` target: one physical value of a base input of a reader changed the way users get units wrong.
+# Its inputs are a JSON header line (reader, path of the value, mistake) and the reader's document.
+
+UNIT_READERS = ("scenario", "propagate", "revisit", "pc")
+#: The mistake that writes a number (or each element of a vector) as a string.
+AS_STRING = "a number written as a string"
+#: Unit mistakes: ``name: (how a key ends, factor applied to the value)``; a factor applies to a number or to every
+#: element of a vector of numbers.
+UNIT_MISTAKES = {
+    "metres under a _km key": ("_km", 1e3),
+    "km under a _m key": ("_m", 1e-3),
+    "cm^2 under a _m2 key": ("_m2", 1e4),
+    "km^3/s^2 for m^3/s^2": ("_m3ps2", 1e-9),
+    "deg/s for rad/s": ("_radps", 180.0 / math.pi),
+    "radians under a _deg key": ("_deg", math.pi / 180.0),
+    "degrees under a _rad key": ("_rad", 180.0 / math.pi),
+    "g/cm^3 for kg/m^3": ("_kgpm3", 1e-3),
+    "a density 1000 times too large": ("_kgpm3", 1e3),
+    "km/s for m/s": ("_mps", 1e-3),
+    "grams for kg": ("_kg", 1e3),
+    "mN for N": ("_n", 1e3),
+    "percent for a fraction": ("_frac", 100.0),
+}
+#: The quantity of :data:`sim.core.plausible.PLAUSIBLE` a key holds, and the factor of its unit to SI.
+PLAUSIBLE_KEYS = {
+    "mu_m3ps2": ("mu_m3ps2", 1.0), "re_m": ("re_m", 1.0), "earth_rotation_radps": ("earth_rotation_radps", 1.0),
+    "j2_value": ("j2", 1.0), "j2": ("j2", 1.0), **{f"j{n}": ("zonal", 1.0) for n in range(3, 7)},
+    "altitude_km": ("altitude_m", 1e3), "altitude_m": ("altitude_m", 1.0), "drag_area_m2": ("area_m2", 1.0),
+    "srp_area_m2": ("area_m2", 1.0), "mass_kg": ("mass_kg", 1.0), "thrust_n": ("thrust_n", 1.0),
+    "isp_s": ("isp_s", 1.0), "h0_km": ("atmosphere_h0_m", 1e3), "h0_m": ("atmosphere_h0_m", 1.0),
+    "scale_height_km": ("scale_height_m", 1e3), "scale_height_m": ("scale_height_m", 1.0),
+}
+#: The lowest perigee altitude of an accepted input, m: 100 km for ``propagate``, ``pc`` and the revisit case's
+#: ``a - Re`` (their readers' limits), 150 km for a scenario's satellites (:data:`sim.core.plausible.MIN_ALTITUDE_M`).
+MIN_PERIGEE_M = {"scenario": 150e3, "propagate": 100e3, "revisit": 100e3, "pc": 100e3}
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _is_physical(x) -> bool:
+    """A number or a non-empty vector of numbers (what a unit mistake can change)."""
+    return _is_number(x) or (isinstance(x, list) and bool(x) and all(_is_number(e) for e in x))
+
+
+def _nonzero(x) -> bool:
+    return any(e != 0 for e in x) if isinstance(x, list) else x != 0
+
+
+def unit_mistakes_of(doc) -> list[tuple[tuple, str]]:
+    """Every ``(path, mistake)`` that applies to a document: a physical value under a key and a mistake of its unit
+    (the string mistake applies to every number)."""
+    out = []
+    for path in _paths(doc):
+        value = _get(doc, path)
+        if not isinstance(path[-1], str) or not _is_physical(value):
+            continue
+        out += [(path, name) for name, (suffix, _) in UNIT_MISTAKES.items()
+                if path[-1].endswith(suffix) and _nonzero(value)]
+        out.append((path, AS_STRING))
+    return out
+
+
+def with_unit_mistake(doc, path: tuple, mistake: str):
+    """A copy of ``doc`` with the value at ``path`` changed by ``mistake``."""
+    doc = copy.deepcopy(doc)
+    parent, value = _get(doc, path[:-1]), _get(doc, path)
+    if mistake == AS_STRING:
+        change = repr
+    else:
+        factor = UNIT_MISTAKES[mistake][1]
+
+        def change(x):
+            return x * factor
+    parent[path[-1]] = [change(e) for e in value] if isinstance(value, list) else change(value)
+    return doc
+
+
+def unit_bases(workdir: Path) -> dict[str, dict[str, dict]]:
+    """The decoded base documents of every reader, ``{reader: {name: document}}``; only bases accepted as they
+    are (the ``everything`` scenario is there in its runnable variant)."""
+    scenarios = {k: tomllib.loads(t) for k, t in scenario_bases(Path(workdir)).items()
+                 if k != "sso_msis_everything.toml"}
+    scenarios["walker_constants.toml"] = _with_constants(scenarios["walker.toml"])
+    return {"scenario": scenarios, "propagate": propagate_bases(),
+            "revisit": {k: tomllib.loads(t) for k, t in revisit_bases().items()}, "pc": pc_bases()}
+
+
+def _with_constants(doc: dict) -> dict:
+    """A scenario with the Earth constants and the optional spacecraft keys written out (at their defaults), so that
+    they too get unit mistakes (no bundled scenario gives them)."""
+    from sim.core.constants import EARTH_J2, EARTH_MU_M3PS2, EARTH_RE_M, EARTH_ROTATION_RADPS
+
+    doc = copy.deepcopy(doc)
+    doc["force_model"].update(mu_m3ps2=EARTH_MU_M3PS2, re_m=EARTH_RE_M, earth_rotation_radps=EARTH_ROTATION_RADPS,
+                              j2_value=EARTH_J2)
+    doc["spacecraft"].update(thrust_n=0.1, srp_area_m2=doc["spacecraft"]["drag_area_m2"])
+    return doc
+
+
+def _encode(reader: str, doc) -> bytes:
+    return tomli_w.dumps(doc).encode() if reader in ("scenario", "revisit") else json.dumps(doc).encode()
+
+
+def unit_input(reader: str, doc, path: tuple, mistake: str) -> bytes:
+    """One ``units`` input: the header line and the document with the mistake."""
+    head = json.dumps({"target": reader, "path": list(path), "mistake": mistake})
+    return head.encode() + b"\n" + _encode(reader, with_unit_mistake(doc, path, mistake))
+
+
+def every_unit_input(workdir: Path) -> list[bytes]:
+    """Every ``units`` input: each mistake that applies to each value of each base of each reader (a thousand)."""
+    bases = unit_bases(Path(workdir))
+    return [unit_input(r, bases[r][name], path, mistake) for r in UNIT_READERS for name in sorted(bases[r])
+            for path, mistake in unit_mistakes_of(bases[r][name])]
+
+
+def units_inputs(workdir: Path, readers: tuple = UNIT_READERS):
+    """A reader, one of its bases and one unit mistake of one of its values (each reader equally often)."""
+    bases = unit_bases(Path(workdir))
+    cases = {r: [(name, path, mistake) for name in sorted(bases[r])
+                 for path, mistake in unit_mistakes_of(bases[r][name])] for r in readers}
+
+    @st.composite
+    def build(draw):
+        reader = draw(st.sampled_from(readers))
+        name, path, mistake = draw(st.sampled_from(cases[reader]))
+        return unit_input(reader, bases[reader][name], path, mistake)
+
+    return build()
+
+
+def _stem(key: str) -> str:
+    """A key without its unit suffix (``altitude_km`` -> ``altitude``): a message may name either twin."""
+    for suffix in sorted({s for s, _ in UNIT_MISTAKES.values()} | {"_s", "_utc"}, key=len, reverse=True):
+        if key.endswith(suffix):
+            return key[: -len(suffix)]
+    return key
+
+
+def _names_key(message: str, key: str) -> bool:
+    """Some line of ``message`` names the field ``key`` (or its twin in another unit) as ``<...>.key: ...``, or
+    quotes its value as ``key = ...`` (a check across fields that blames the other one)."""
+    stem = re.escape(_stem(key))
+    field = re.compile(rf"(^|[\s.\]]){stem}(_[a-z0-9]+)*(\[\d+\])?: ")
+    quoted = re.compile(rf"(^|[\s(]){stem}(_[a-z0-9]+)* = ")
+    return any(field.search(line) or quoted.search(line) for line in message.split("\n"))
+
+
+def _apsides_altitude_m(state, mu_m3ps2: float, re_m: float) -> tuple[float, float, float]:
+    """Specific orbital energy (J/kg), perigee altitude and position altitude (m) of a ``(6,)`` state; the perigee
+    radius is ``p / (1 + e)`` (0 for zero angular momentum: the orbit falls through the centre)."""
+    r, v = np.asarray(state[:3], dtype=float), np.asarray(state[3:], dtype=float)
+    rn = float(np.linalg.norm(r))
+    h2 = float(np.dot(np.cross(r, v), np.cross(r, v)))
+    energy = float(np.dot(v, v)) / 2 - mu_m3ps2 / rn
+    e = math.sqrt(max(0.0, 1 + 2 * energy * h2 / mu_m3ps2**2))
+    return energy, h2 / mu_m3ps2 / (1 + e) - re_m, rn - re_m
+
+
+def _orbits_problem(states, ids, mu_m3ps2: float, re_m: float, min_perigee_m: float) -> str | None:
+    """Why orbits are not physically sane (a perigee below ``min_perigee_m``, unbound, or a position beyond
+    :data:`sim.core.plausible.MAX_ALTITUDE_M`), or ``None``."""
+    from sim.core.plausible import MAX_ALTITUDE_M
+
+    for sid, state in zip(ids, states, strict=True):
+        energy, perigee_m, altitude_m = _apsides_altitude_m(state, mu_m3ps2, re_m)
+        if energy >= 0:
+            return f"satellite {sid} is on an unbound orbit"
+        if perigee_m < min_perigee_m:
+            return (f"satellite {sid} has its perigee {perigee_m / 1e3:.6g} km above Re (below "
+                    f"{min_perigee_m / 1e3:g} km)")
+        if altitude_m > MAX_ALTITUDE_M:
+            return f"satellite {sid} is {altitude_m / 1e3:.6g} km above Re (above {MAX_ALTITUDE_M / 1e3:g} km)"
+    return None
+
+
+def _scenario_sanity(doc, setup) -> str | None:
+    earth = setup.force.earth
+    return _orbits_problem(setup.fleet.state_eci, setup.fleet.ids, earth.mu_m3ps2, earth.re_m,
+                           MIN_PERIGEE_M["scenario"])
+
+
+def _propagate_sanity(doc, setup) -> str | None:
+    from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
+
+    fm = doc.get("force_model", {})
+    sats = doc["satellites"]
+    states = [list(s["r_eci_m"]) + list(s["v_eci_mps"]) for s in sats]
+    return _orbits_problem(states, [s["id"] for s in sats], fm.get("mu_m3ps2", EARTH_MU_M3PS2),
+                           fm.get("re_m", EARTH_RE_M), MIN_PERIGEE_M["propagate"])
+
+
+def _revisit_sanity(doc, setup) -> str | None:
+    from sim.core.constants import EARTH_RE_M
+    from sim.core.plausible import MAX_ALTITUDE_M
+
+    altitude_m = doc["satellite"]["a_km"] * 1e3 - doc.get("model", {}).get("re_m", EARTH_RE_M)
+    if not MIN_PERIGEE_M["revisit"] <= altitude_m <= MAX_ALTITUDE_M:
+        return (f"a - Re = {altitude_m / 1e3:.6g} km (outside [{MIN_PERIGEE_M['revisit'] / 1e3:g}, "
+                f"{MAX_ALTITUDE_M / 1e3:g}] km)")
+    return None
+
+
+def _pc_sanity(doc, setup) -> str | None:
+    from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
+
+    states = [doc["r1_m"] + doc["v1_mps"], doc["r2_m"] + doc["v2_mps"]]
+    return _orbits_problem(states, ["1", "2"], EARTH_MU_M3PS2, EARTH_RE_M, MIN_PERIGEE_M["pc"])
+
+
+SANITY = {"scenario": _scenario_sanity, "propagate": _propagate_sanity, "revisit": _revisit_sanity,
+          "pc": _pc_sanity}
+
+
+def _implausible_value(doc, path: tuple) -> str | None:
+    """Why the value at ``path`` is outside :data:`sim.core.plausible.PLAUSIBLE` for its quantity (an exponential
+    atmosphere's density: outside the table's band at its base altitude), or ``None``."""
+    from sim.core.plausible import implausible
+    from sim.forces.atmosphere.exponential import implausible_density
+
+    key, value, parent = path[-1], _get(doc, path), _get(doc, path[:-1])
+    if key in PLAUSIBLE_KEYS and _is_number(value):
+        quantity, to_si = PLAUSIBLE_KEYS[key]
+        return implausible(quantity, value * to_si)
+    if key == "rho0_kgpm3" and _is_number(value):
+        h0_m = parent["h0_m"] if "h0_m" in parent else parent.get("h0_km", 0.0) * 1e3
+        return implausible_density(value, h0_m)
+    return None
+
+
+def check_units(data: bytes, workdir: Path) -> Outcome:
+    """One unit mistake: rejected by the reader's oracle with a line naming the field changed, or accepted only
+    with the value inside :data:`sim.core.plausible.PLAUSIBLE` for its quantity and physically sane orbits
+    (:data:`MIN_PERIGEE_M`); an accepted number written as a string is FAIL."""
+    t0 = time.perf_counter()
+    head, _, body = data.partition(b"\n")
+    case = json.loads(head)
+    reader, path, mistake = case["target"], tuple(case["path"]), case["mistake"]
+    label = f"[{reader}] {'.'.join(map(str, path))} ({mistake})"
+    out, setup = _scenario_result(body, workdir) if reader == "scenario" else (CHECKS[reader](body, workdir), None)
+    if out.status == "rejected":
+        if not _names_key(out.detail, path[-1]):
+            return _fail("units", f"{label}: rejected, but no line names {path[-1]}: {out.detail[:300]!r}", t0, data)
+        return Outcome("units", "rejected", f"{label}: {out.detail.split(chr(10))[0]}", time.perf_counter() - t0)
+    if out.status != "accepted":
+        return dataclasses.replace(out, target="units", detail=f"{label}: {out.detail}")
+    doc = tomllib.loads(body.decode()) if reader in ("scenario", "revisit") else json.loads(body)
+    why = ("the string was taken as a number" if mistake == AS_STRING else
+           _implausible_value(doc, path) or SANITY[reader](doc, setup))
+    if why:
+        return _fail("units", f"{label}: accepted, but {why}", t0, data)
+    return Outcome("units", "accepted", label, time.perf_counter() - t0)
+
+
+# ============================================================================================ sizes
+# The ``sizes`` target: inputs asking for huge work (run spans, sample steps, fleets, a duplicate id against a large
+# shell, propagate durations and output counts, revisit thrust and mu, screening horizons), each run through the
+# real CLI in a child process under a time and a memory watchdog. Its inputs are a JSON case: the command and the
+# knobs changed from a small base.
+
+SIZE_COMMANDS = ("run", "propagate", "revisit", "screen")
+#: Limit of one case, s of the child's CPU time (user + system: what a hang burns, whatever the machine's load),
+#: and of its wall-clock time (a child blocked without computing), s.
+SIZE_TIME_LIMIT_S = 20.0
+SIZE_WALL_LIMIT_S = 60.0
+#: Largest growth of the child's peak resident set over a small run's, bytes.
+SIZE_MEMORY_GROWTH_B = int(1.5 * 2**30)
+#: Peak resident set of a small run, bytes: 250 MB measured for ``keepsim run`` of the 2-satellite scenario of
+#: :func:`tests.scenarios.small_scenario` (``os.wait4``'s ``ru_maxrss``), rounded up.
+SMALL_RUN_RSS_B = 512 * 2**20
+#: Address space of the child (``RLIMIT_AS``): a hard stop that keeps a runaway allocation off the machine (a small
+#: run's address space is below 1.5 GiB; an allocation beyond it is a ``MemoryError``, exit 1: FAIL).
+SIZE_ADDRESS_SPACE_B = 4 * 2**30
+#: Largest file the child may write (``RLIMIT_FSIZE``; beyond, the kernel ends it with SIGXFSZ: FAIL).
+SIZE_FILE_B = 2**30
+#: What keepsim states it does at most; a request beyond must be refused: a run span and a propagate duration of
+#: 100 Julian years, a fleet of 100,000 satellites, a screening horizon of 3652.5 days, and table rows (satellites x
+#: output times) of 1e10, far above any bound a reader states (no legitimate input comes near).
+MAX_SPAN_DAYS = 36525.0
+MAX_FLEET = 100_000
+MAX_SCREEN_DAYS = 3652.5
+HUGE_ROWS = 1e10
+#: The names a refusal of each knob may give (one of them must be on the line).
+KNOB_NAMES = {"duration_days": ("duration_days",), "years": ("years",), "sample_step_s": ("sample_step_s",),
+              "shells": ("shells", "satellites", "fleet"), "duplicate": ("id",), "duration_s": ("duration_s",),
+              "output_step_s": ("output_step_s", "duration_s"), "satellites": ("satellites",),
+              "thrust_n": ("thrust_n",), "mass_kg": ("mass_kg", "thrust_n"), "mu_m3ps2": ("mu_m3ps2",),
+              "re_m": ("re_m",), "revolutions": ("revolutions",), "days": ("--days",)}
+_CHILD = """import resource, runpy, sys
+as_b, file_b = int(sys.argv[1]), int(sys.argv[2])
+resource.setrlimit(resource.RLIMIT_AS, (as_b, as_b))
+resource.setrlimit(resource.RLIMIT_FSIZE, (file_b, file_b))
+sys.argv = ["keepsim", *sys.argv[3:]]
+runpy.run_module("sim.jobs.cli", run_name="__main__")
+"""
+
+
+def _sizes_scenario() -> dict:
+    """The base of ``run`` and ``screen``: 24 satellites of a 550 km Walker 24/3/1 shell, one day, free drift."""
+    doc = tomllib.loads(small_scenario(name="sizes", duration_days=1.0, policy="none", max_decay_km=None))
+    doc["shells"][0].update(altitude_km=550.0, total=24, planes=3, phasing=1)
+    return doc
+
+
+def _large_shells(count: int, total: int) -> list[dict]:
+    shell = {"kind": "walker-delta", "altitude_km": 550.0, "inclination_deg": 53.0, "total": total,
+             "planes": 100 if total % 100 == 0 else 1, "phasing": 0}
+    return [{**shell, "id_prefix": f"L{k}-"} for k in range(count)]
+
+
+def _duplicate_of_shell(total: int) -> tuple[list[dict], list[dict]]:
+    """One shell of ``total`` satellites in one plane and an explicit satellite with the id of its first one."""
+    shell = {"kind": "walker-delta", "altitude_km": 550.0, "inclination_deg": 53.0, "total": total, "planes": 1,
+             "phasing": 0}
+    sat = {"id": f"P1-S{1:0{max(2, len(str(total)))}d}", "elements": "mean", "altitude_km": 560.0, "e": 0.0,
+           "i_deg": 53.0, "raan_deg": 0.0, "argp_deg": 0.0, "mean_anomaly_deg": 0.0}
+    return [shell], [sat]
+
+
+def _run_files(case: dict, work: Path) -> list[str]:
+    doc = _sizes_scenario()
+    if "duration_days" in case:
+        doc["scenario"]["duration_days"] = case["duration_days"]
+    if "sample_step_s" in case:
+        doc["output"]["sample_step_s"] = case["sample_step_s"]
+    if "shells" in case:
+        doc["shells"] = _large_shells(case["shells"], case.get("total", MAX_FLEET))
+    if "duplicate" in case:
+        doc["shells"], doc["satellites"] = _duplicate_of_shell(case["duplicate"])
+    (work / "scn.toml").write_text(tomli_w.dumps(doc))
+    if case["command"] == "screen":
+        return ["screen", str(work / "scn.toml"), "--days", repr(float(case.get("days", 0.01))),
+                "--out", str(work / "out")]
+    years = ["--years", repr(float(case["years"]))] if "years" in case else []
+    return ["run", str(work / "scn.toml"), "--out", str(work / "out"), *years]
+
+
+def _propagate_files(case: dict, work: Path) -> list[str]:
+    doc = propagate_bases()["drag.json"]
+    for key in ("duration_s", "output_step_s"):
+        if key in case:
+            doc[key] = case[key]
+    if "satellites" in case:
+        one = doc["satellites"][0]
+        doc["satellites"] = [{**one, "id": f"S{k}"} for k in range(case["satellites"])]
+    (work / "in.json").write_text(json.dumps(doc))
+    return ["propagate", str(work / "in.json"), "--out", str(work / "out.csv")]
+
+
+def _revisit_files(case: dict, work: Path) -> list[str]:
+    doc = tomllib.loads(revisit_bases()["revisit_leo200_i65.toml"])
+    section = {"thrust_n": "satellite", "mass_kg": "satellite", "mu_m3ps2": "model", "re_m": "model",
+               "revolutions": "target"}
+    for key, name in section.items():
+        if key in case:
+            doc.setdefault(name, {})[key] = case[key]
+    (work / "case.toml").write_text(tomli_w.dumps(doc))
+    return ["revisit", str(work / "case.toml"), "--out", str(work / "out")]
+
+
+SIZE_FILES = {"run": _run_files, "screen": _run_files, "propagate": _propagate_files, "revisit": _revisit_files}
+
+
+def _too_big(value: float, limit: float) -> bool:
+    return not math.isfinite(value) or value > limit
+
+
+def must_refuse(case: dict) -> str | None:
+    """Why keepsim must refuse the case (beyond a bound it states, :data:`MAX_SPAN_DAYS` ...), or ``None``."""
+    from sim.core.plausible import implausible
+
+    cmd = case["command"]
+    if cmd in ("run", "screen"):
+        span_days = case["years"] * 365.25 if "years" in case else case.get("duration_days", 1.0)
+        fleet = case.get("shells", 0) * case.get("total", MAX_FLEET) or case.get("duplicate", -1) + 1 or 24
+        rows = fleet * span_days * 86400.0 / case.get("sample_step_s", 300.0) if cmd == "run" else 0.0
+        for why, bad in ((f"a span of {span_days:g} days", cmd == "run" and _too_big(span_days, MAX_SPAN_DAYS)),
+                         (f"a fleet of {fleet} satellites", fleet > MAX_FLEET), ("a duplicate id", "duplicate" in case),
+                         (f"{rows:.3g} sample rows", _too_big(rows, HUGE_ROWS)),
+                         (f"a horizon of {case.get('days')} days",
+                          cmd == "screen" and not 0 < case.get("days", 0.01) <= MAX_SCREEN_DAYS)):
+            if bad:
+                return why
+        return None
+    if cmd == "propagate":
+        duration_s, step_s = case.get("duration_s", 600.0), case.get("output_step_s", 60.0)
+        rows = case.get("satellites", 2) * duration_s / step_s if step_s > 0 else math.inf
+        if _too_big(duration_s, MAX_SPAN_DAYS * 86400.0):
+            return f"a duration of {duration_s:g} s"
+        return f"{rows:.3g} output rows" if _too_big(rows, HUGE_ROWS) else None
+    for key, quantity in (("thrust_n", "thrust_n"), ("mass_kg", "mass_kg"), ("mu_m3ps2", "mu_m3ps2"),
+                          ("re_m", "re_m")):
+        if key in case and implausible(quantity, case[key]):
+            return f"{key} = {case[key]:g}"
+    return None
+
+
+def _rss_b(pid: int) -> int:
+    """The resident set of a live process, bytes (0 once it is gone)."""
+    try:
+        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """The CPU time (user + system) of a live process, s (0 once it is gone; fields 14 and 15 of ``stat``)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def _watchdog_verdict(pid: int, t0: float, peak_b: int, limit_b: int) -> str | None:
+    """Why the watchdog must end the child now (time or memory), or ``None``."""
+    if peak_b > limit_b:
+        return f"resident set above {limit_b / 2**30:.2f} GiB"
+    if _cpu_s(pid) > SIZE_TIME_LIMIT_S:
+        return f"no answer within {SIZE_TIME_LIMIT_S:g} s of CPU time"
+    if time.monotonic() - t0 > SIZE_WALL_LIMIT_S:
+        return f"no answer within {SIZE_WALL_LIMIT_S:g} s"
+    return None
+
+
+def run_watched(argv: list[str], work: Path, env: dict | None = None) -> dict:
+    """``keepsim ARGV`` in a child process (its own session) under the time and memory limits
+    (:data:`SIZE_TIME_LIMIT_S`, :data:`SIZE_WALL_LIMIT_S`, :data:`SIZE_MEMORY_GROWTH_B`):
+    ``{"rc", "signal", "stderr", "seconds", "peak_rss_b", "killed"}`` (``killed``: why the watchdog ended it)."""
+    import subprocess
+    import sys
+
+    limit_b = SMALL_RUN_RSS_B + SIZE_MEMORY_GROWTH_B
+    child_env = {k: v for k, v in os.environ.items() if k not in ("KEEPSIM_DEBUG", "KEEPSIM_FAULT_AT")}
+    child_env.update(PYTHONPATH=str(ROOT), **(env or {}))
+    t0 = time.monotonic()
+    with open(work / "stderr.txt", "wb") as err:
+        proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(SIZE_ADDRESS_SPACE_B), str(SIZE_FILE_B), *argv],
+                                stdout=subprocess.DEVNULL, stderr=err, env=child_env, cwd=work, start_new_session=True)
+        killed, peak = None, 0
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            peak = max(peak, _rss_b(proc.pid))
+            if killed is None:
+                killed = _watchdog_verdict(proc.pid, t0, peak, limit_b)
+                if killed:
+                    os.killpg(proc.pid, signal.SIGKILL)
+            time.sleep(0.02)
+    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped by wait4: tell Popen
+    return {"rc": proc.returncode if proc.returncode >= 0 else None,
+            "signal": -proc.returncode if proc.returncode < 0 else None,
+            "stderr": (work / "stderr.txt").read_text(errors="replace"), "seconds": time.monotonic() - t0,
+            "peak_rss_b": max(peak, usage.ru_maxrss * 1024), "killed": killed}
+
+
+def sizes_inputs(commands: tuple = SIZE_COMMANDS):
+    """A command and one or two of its size knobs set beyond what it states it does (a few legitimate neighbours
+    among them: they must finish, or start, quickly)."""
+    beyond = st.sampled_from([math.inf, 1e308, 1e30]) | st.floats(0.01, 30.0).map(lambda u: 10.0**u)
+    options = {
+        "run": st.one_of(
+            beyond.map(lambda f: {"duration_days": MAX_SPAN_DAYS * (1 + f)}),
+            beyond.map(lambda f: {"years": 100.0 * (1 + f)}),
+            st.sampled_from([1.0, 2.0, 5.0, 3600.0]).map(lambda s: {"duration_days": MAX_SPAN_DAYS,
+                                                                    "sample_step_s": s}),
+            st.integers(2, 20).map(lambda k: {"shells": k, "total": MAX_FLEET}),
+            st.integers(10_000, MAX_FLEET).map(lambda n: {"duplicate": n})),
+        "propagate": st.one_of(
+            beyond.map(lambda f: {"duration_s": MAX_SPAN_DAYS * 86400.0 * (1 + f)}),
+            st.sampled_from([1e-12, 1e-9, 1e-6, 1e-2]).map(lambda s: {"output_step_s": s}),
+            st.integers(1_000, MAX_FLEET).map(lambda n: {"satellites": n, "duration_s": 1e9, "output_step_s": 1.0})),
+        "revisit": st.one_of(
+            beyond.map(lambda f: {"thrust_n": 1e6 * (1 + f)}),
+            st.sampled_from([398600.4418, 3.986004418e5 * 1e3, 3.986004418e14 * 1e9]).map(lambda m: {"mu_m3ps2": m}),
+            st.sampled_from([6378.137, 6.4]).map(lambda r: {"re_m": r}),
+            st.sampled_from([{"thrust_n": 1e6}, {"revolutions": 50}, {"thrust_n": 1e-9, "mass_kg": 1e6}])),
+        "screen": st.one_of(beyond.map(lambda f: {"days": MAX_SCREEN_DAYS * (1 + f)}),
+                            st.sampled_from([{"days": math.nan}, {"days": 0.01}])),
+    }
+
+    @st.composite
+    def build(draw):
+        cmd = draw(st.sampled_from(commands))
+        return json.dumps({"command": cmd, **draw(options[cmd])}).encode()
+
+    return build()
+
+
+def check_sizes(data: bytes, workdir: Path) -> Outcome:
+    """A request for huge work through the CLI in a watched child: within :data:`SIZE_TIME_LIMIT_S` and the memory
+    limits, exit 2 with one line ``keepsim <cmd>: ...`` naming the knob, or exit 0 (``run``: the first checkpoint
+    reached, ``KEEPSIM_FAULT_AT=flush:1``) only when the work is within what keepsim states (:func:`must_refuse`)."""
+    from sim.jobs.rundir import FAULT_EXIT
+
+    case = json.loads(data)
+    cmd = case["command"]
+    work = Path(workdir) / f"size_{time.monotonic_ns()}"
+    work.mkdir(parents=True)
+    t0 = time.perf_counter()
+    try:
+        argv = SIZE_FILES[cmd](case, work)
+        res = run_watched(argv, work, {"KEEPSIM_FAULT_AT": "flush:1"} if cmd == "run" else None)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    label = f"{cmd} {json.dumps({k: v for k, v in case.items() if k != 'command'})}"
+    growth = res["peak_rss_b"] - SMALL_RUN_RSS_B
+    if res["killed"] or res["signal"]:
+        why = res["killed"] or f"ended by signal {res['signal']}"
+        return _fail("sizes", f"{label}: {why}; stderr {res['stderr'].strip()[-300:]!r}", t0, data)
+    if growth > SIZE_MEMORY_GROWTH_B:
+        return _fail("sizes", f"{label}: peak resident set {res['peak_rss_b'] / 2**30:.2f} GiB", t0, data)
+    if res["rc"] == 2:
+        lines = res["stderr"].rstrip("\n").split("\n")
+        line = lines[0]
+        names = {n for k in case if k in KNOB_NAMES for n in KNOB_NAMES[k]}
+        if len(lines) != 1 or not line.startswith(f"keepsim {cmd}: ") or "internal error" in line or not any(
+                n in line for n in names):
+            return _fail("sizes", f"{label}: exit 2 but not one line naming {sorted(names)}: {res['stderr'][:400]!r}",
+                         t0, data)
+        return Outcome("sizes", "rejected", f"{label}: {line}", time.perf_counter() - t0)
+    if res["rc"] in (0, FAULT_EXIT if cmd == "run" else 0):
+        refuse = must_refuse(case)
+        if refuse:
+            return _fail("sizes", f"{label}: accepted {refuse} (exit {res['rc']} in {res['seconds']:.1f} s)", t0,
+                         data)
+        return Outcome("sizes", "accepted", f"{label}: exit {res['rc']} in {res['seconds']:.1f} s",
+                       time.perf_counter() - t0)
+    return _fail("sizes", f"{label}: exit {res['rc']}: {res['stderr'].strip()[-400:]!r}", t0, data)
+
+
+#: The hangs and blow-ups issue 17 found, as ``sizes`` cases: each must now be refused, quickly.
+ISSUE_SIZE_CASES = (
+    {"command": "screen", "days": math.inf}, {"command": "screen", "days": 1e9},
+    {"command": "propagate", "duration_s": 1e308}, {"command": "propagate", "duration_s": 1000 * 365.25 * 86400.0},
+    {"command": "revisit", "thrust_n": 1e12}, {"command": "revisit", "mu_m3ps2": 398600.4418},
+    {"command": "run", "shells": 11, "total": MAX_FLEET}, {"command": "run", "duplicate": MAX_FLEET - 1},
+    {"command": "run", "duration_days": MAX_SPAN_DAYS, "sample_step_s": 1.0},
+)
+
+CHECKS.update({"units": check_units, "sizes": check_sizes})
+#: The unit-mistake and size classes of issue 17 (:func:`units_inputs`, :func:`sizes_inputs`).
+INPUT_CLASS_TARGETS = ("units", "sizes")
+
+
+def input_class_strategies(workdir: Path) -> dict:
+    """The input strategies of :data:`INPUT_CLASS_TARGETS`."""
+    return {"units": units_inputs(Path(workdir)), "sizes": sizes_inputs()}
+
+
+#: The class of issue 17 each target fuzzes (the campaign's counts are given by class).
+CLASS_OF_TARGET = {**dict.fromkeys(TARGETS, "mutated inputs"), "outpath": "output paths",
+                   "nested": "nested documents", "finalize": "kill and resume", "units": "unit mistakes",
+                   "sizes": "hangs and memory"}
+
+
+def subclass(target: str, data: bytes) -> str | None:
+    """The reader or command of a ``units``, ``nested`` or ``sizes`` input (``None`` for the other targets)."""
+    if target in ("units", "nested"):
+        return json.loads(data.partition(b"\n")[0])["target"]
+    return json.loads(data)["command"] if target == "sizes" else None

@@ -59,6 +59,12 @@ class Plausible:
 
 #: Lowest altitude (perigee) accepted for a satellite that is to be kept, m.
 MIN_ALTITUDE_M = 150e3
+#: The re-entry altitude, m: the lowest altitude of any object state given as input (a state below it cannot be an
+#: orbiting object, and is most likely a position in km), and where ``propagate`` stops a falling satellite.
+MIN_OBJECT_ALTITUDE_M = 100e3
+#: Lowest speed of an orbiting object's state, m/s (circular speed at 100,000 km is 1.9 km/s; a LEO velocity
+#: written in km/s is 7.6).
+MIN_OBJECT_SPEED_MPS = 100.0
 #: Highest altitude accepted, m.
 MAX_ALTITUDE_M = 1e8
 

@@ -59,7 +59,7 @@ import numpy as np
 
 from sim.core.constants import DEFAULT_CR, JULIAN_YEAR_S, EarthModel
 from sim.core.errors import KeepsimError
-from sim.core.plausible import MAX_ALTITUDE_M, PLAUSIBLE
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_OBJECT_ALTITUDE_M, MIN_OBJECT_SPEED_MPS, PLAUSIBLE
 from sim.core.time import parse_epoch_utc
 from sim.forces.third_body import check_bodies
 from sim.io.schema.types import REQUIRED, Field, Section
@@ -68,7 +68,7 @@ from sim.propagation.numerical import default_tolerance
 
 #: The re-entry altitude, m: a state or an osculating perigee below it is rejected as input (it cannot be a
 #: satellite), and a satellite that falls below it is stopped there (the surface stop).
-MIN_INPUT_ALTITUDE_M = 100e3
+MIN_INPUT_ALTITUDE_M = MIN_OBJECT_ALTITUDE_M
 #: A state above this altitude is rejected (not an Earth satellite keepsim models; a sign of a unit mistake), m.
 MAX_INPUT_ALTITUDE_M = MAX_ALTITUDE_M
 #: Longest ``duration_s``: the scenario's limit (``duration_days``), s.
@@ -79,7 +79,7 @@ MAX_OUTPUT_ROWS = 20_000_000
 #: Bytes of one CSV row besides the id (measured: 110 to 125 for a LEO state at round-trip precision).
 CSV_ROW_BYTES = 120
 #: A speed below this is taken as a velocity written in km/s, m/s.
-SLOW_SPEED_MPS = 100.0
+SLOW_SPEED_MPS = MIN_OBJECT_SPEED_MPS
 #: ``|r x v| <= PARALLEL_SIN |r| |v|``: the velocity is radial, there is no orbit.
 PARALLEL_SIN = 1e-10
 
@@ -394,6 +394,10 @@ class _Orbit:
 
     def __init__(self, r_eci_m: np.ndarray, v_eci_mps: np.ndarray, earth: EarthModel) -> None:
         self.earth = earth
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):  # r = 0, huge v: the checks name them
+            self._elements(np.asarray(r_eci_m, dtype=float), np.asarray(v_eci_mps, dtype=float), earth)
+
+    def _elements(self, r_eci_m: np.ndarray, v_eci_mps: np.ndarray, earth: EarthModel) -> None:
         self.r_m = np.linalg.norm(r_eci_m, axis=-1)
         self.speed_mps = np.linalg.norm(v_eci_mps, axis=-1)
         self.h_m2ps = np.linalg.norm(np.cross(r_eci_m, v_eci_mps), axis=-1)

@@ -412,6 +412,13 @@ def test_case_file_undefined_pc_is_json_null(tmp_path):
     ({"n_samples": 0}, "case.json: n_samples:"),
     ({"hbr": 20.0}, "case.json: hbr: unknown field"),
     ({"cov_frame": "tnw"}, "case.json: cov_frame:"),
+    # issue 17: unit mistakes and numbers as strings were accepted
+    ({"r1_m": [7000.0, 0.0, 0.0]}, "case.json: r1_m: altitude |r| - Re must be in [100, 100000] km, got -6371.14 km"),
+    ({"r2_m": [7.0e9, 0.0, 0.0]}, "case.json: r2_m: altitude |r| - Re must be in [100, 100000] km"),
+    ({"v1_mps": [0.0, 7.5, 0.0]}, "case.json: v1_mps: speed must be >= 100 m/s for an orbiting object, got 7.5 m/s"),
+    ({"v2_mps": [0.0, 0.0, 7.5e4]}, "case.json: v2_mps: speed 75000 m/s is not bound to the Earth"),
+    ({"r1_m": ["7000000.0", 0, 0]}, "case.json: r1_m: expected numbers (m), got '7000000.0'"),
+    ({"cov1_m2": [["1e4", 0, 0], [0, 1, 0], [0, 0, 1]]}, "case.json: cov1_m2: expected numbers (m^2), got '1e4'"),
 ])
 def test_case_file_errors(tmp_path, patch, message):
     with pytest.raises(ValueError) as err:

@@ -269,11 +269,11 @@ def test_factory_builds_every_model(tmp_path):
      "drag.atmosphere.scale_height_m: must be in the plausible range [1000, 2e+06] (SI), got 8.8667e+07"),
     ({"model": "exponential", "rho0_kgpm3": 3.614e-11, "h0_m": 700e3, "scale_height_m": 88667.0},
      "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude "
-     "(700 km: 3.614e-14 kg/m^3, Vallado table 8-4), got 3.614e-11 kg/m^3"),
+     "(h0_m = 700000: 3.614e-14 kg/m^3, Vallado table 8-4), got 3.614e-11 kg/m^3"),
     ({"model": "exponential", "rho0_kgpm3": 3.614e-17, "h0_m": 700e3, "scale_height_m": 88667.0},
      "drag.atmosphere.rho0_kgpm3: must be within a factor 100"),
     ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700.0, "scale_height_m": 88667.0},
-     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude (0.7 km"),
+     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude (h0_m = 700:"),
     ({"model": "jacchia"}, "drag.atmosphere.model: must be one of"),
     ({}, "drag.atmosphere.model: missing"),
     ({"model": "nrlmsis"}, "drag.atmosphere.solar_activity: missing"),

@@ -278,7 +278,7 @@ UNIT_MISTAKES = [
     ("scale_height_km = 88.667", "scale_height_km = 88667.0", "force_model.scale_height_km",
      "must be in [1, 2000] (km), got 88667.0" + _why("scale_height_m")),
     ("rho0_kgpm3 = 3.614e-13", "rho0_kgpm3 = 3.614e-10", "force_model.rho0_kgpm3",
-     implausible_density(3.614e-10, 700e3)),
+     implausible_density(3.614e-10, 700e3, "h0_km = 700")),
     ("drag_area_m2 = 2.6", "drag_area_m2 = 26000.0", "spacecraft.drag_area_m2",
      "must be in [0, 10000] (m^2), got 26000.0" + _why("area_m2")),
     ("drag_area_m2 = 2.6", "drag_area_m2 = 2.6\nsrp_area_m2 = 26000.0", "spacecraft.srp_area_m2",

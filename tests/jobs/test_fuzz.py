@@ -1,7 +1,8 @@
 """Fuzz campaign at a reduced count: mutated scenario, propagate, pc and revisit inputs never crash keepsim and
-are rejected with messages that name the field (the oracle is in ``tests/fuzz_harness.py``; ``benchmarks/fuzz.py``
-runs the full campaign). Examples are derandomised, so a failure reproduces; the regressions below pin each
-problem the campaign found."""
+are rejected with messages that name the field, unit mistakes are refused or plausible, and requests for huge work
+are refused or small under a time and memory watchdog (the oracles are in ``tests/fuzz_harness.py``;
+``benchmarks/fuzz.py`` runs the full campaign). Examples are derandomised, so a failure reproduces; the regressions
+below pin each problem the campaign found."""
 
 from __future__ import annotations
 
@@ -18,6 +19,9 @@ from tests import fuzz_harness as fh
 EXAMPLES = 150
 #: Examples of the run-directory targets (a ``finalize`` example is a whole run killed and resumed).
 LIFECYCLE_EXAMPLES = {"outpath": 40, "nested": 60, "finalize": 6}
+#: Unit mistakes per reader (in-process), and random size requests (each a watched child process, seconds each).
+UNIT_EXAMPLES = 50
+SIZE_EXAMPLES = 2
 
 
 @pytest.fixture(scope="module")
@@ -104,10 +108,10 @@ def _scenario(work, base: str, path: tuple, value) -> fh.Outcome:
     ("walker.toml", ("policy", "check_interval_s"), 1e-12, "policy.check_interval_s: must be >= 1 (s)"),
     ("walker.toml", ("scenario", "duration_days"), 1e-20, "scenario.duration_days: must be at least 1 s"),
     ("walker.toml", ("scenario", "epoch_utc"), "2261-12-31T23:59:59Z", "the run would end after 2262-04-11"),
-    ("walker.toml", ("spacecraft", "drag_area_m2"), 1e308, "spacecraft.drag_area_m2: must be <= 1e+06 m^2"),
+    ("walker.toml", ("spacecraft", "drag_area_m2"), 1e308, "spacecraft.drag_area_m2: must be in [0, 10000] (m^2)"),
     ("walker.toml", ("shells", 0, "altitude_km"), 1e308, "shells[0].altitude_km: must be a finite number"),
-    ("walker.toml", ("shells", 0, "altitude_km"), 2e6, "shells[0].altitude_km: must be <= 1e+06 km"),
-    ("walker.toml", ("satellites", 0, "a_km"), 1e300, "satellites[0].a_km: must be <= 1e+06 km"),
+    ("walker.toml", ("shells", 0, "altitude_km"), 2e6, "shells[0].altitude_km: must be in [150, 100000] (km)"),
+    ("walker.toml", ("satellites", 0, "a_km"), 1e300, "satellites[0].a_km: a - Re must be <= 100000 km"),
     ("walker.toml", ("force_model", "h0_km"), 1e308, "force_model.h0_km: must be a finite number, got 1e+308"),
     ("walker.toml", ("satellites", 0, "e"), 0.2, "satellites[0].e: eccentricity 0.2 is too large"),
     ("walker.toml", ("spacecraft", "injection_sigma_a_m"), 1e7, "shells[0].injection_sigma_a_m: the seeded"),
@@ -125,11 +129,14 @@ def test_scenario_regressions(env, base, path, value, message):
 
 
 def test_injection_error_below_zero_inclination(env):
+    """Once refused or accepted by the seed; now folded back into [0, 180] deg, whatever the seed."""
     doc = tomllib.loads(fh.scenario_bases(env[0])["walker.toml"])
     doc["shells"][0]["inclination_deg"] = 0.0
     doc["spacecraft"]["injection_sigma_i_deg"] = 0.01
-    out = fh.check_scenario(tomli_w.dumps(doc).encode(), env[0])
-    assert out.status == "rejected" and "shells[0].injection_sigma_i_deg: the seeded injection error" in out.detail
+    for seed in range(3):
+        doc["scenario"]["seed"] = seed
+        out = fh.check_scenario(tomli_w.dumps(doc).encode(), env[0])
+        assert out.status == "accepted", out.detail
 
 
 def test_non_utf8_inputs_name_the_line(env):
@@ -207,3 +214,104 @@ def test_covariance_near_the_float_limit_gives_no_warning_lines(env):
     cov = [[1e4, 0.0, 0.0], [0.0, 1e308, 0.0], [0.0, 0.0, 1e4]]
     out = fh.check_pc(json.dumps({**case, "cov1_m2": cov, "r2_m": [1.0]}).encode(), work)
     assert out.status == "rejected" and ": r2_m: " in out.detail
+
+
+# -- unit mistakes and sizes (issue 17) ----------------------------------------------------------------------
+@pytest.mark.parametrize("reader", fh.UNIT_READERS)
+def test_unit_mistakes_are_handled(env, reader):
+    work, _ = env
+    strategy = fh.units_inputs(work, (reader,))
+
+    @settings(max_examples=UNIT_EXAMPLES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(blob=strategy)
+    def one(blob):
+        out = fh.check_units(blob, work)
+        assert out.ok, f"{out.detail}\ninput: {blob[:600]!r}"
+
+    one()
+
+
+def _unit_case(work, reader: str, base: str, path: tuple, mistake: str, start=None) -> fh.Outcome:
+    """``mistake`` on the value at ``path`` of a base (first set to ``start`` when given: a key the base leaves out)."""
+    doc = fh.unit_bases(work)[reader][base]  # decoded afresh: changing it changes no other test's base
+    if start is not None:
+        fh._get(doc, path[:-1])[path[-1]] = start
+    return fh.check_units(fh.unit_input(reader, doc, path, mistake), work)
+
+
+@pytest.mark.parametrize("reader, base, path, mistake, start", [
+    ("scenario", "walker.toml", ("force_model", "mu_m3ps2"), "km^3/s^2 for m^3/s^2", 3.986004418e14),
+    ("scenario", "walker.toml", ("force_model", "re_m"), "km under a _m key", 6378137.0),
+    ("scenario", "walker.toml", ("force_model", "earth_rotation_radps"), "deg/s for rad/s", 7.292115e-5),
+    ("scenario", "walker.toml", ("shells", 0, "altitude_km"), "metres under a _km key", None),
+    ("scenario", "everything_no_policy.toml", ("satellites", 0, "altitude_km"), "metres under a _km key", None),
+    ("scenario", "walker.toml", ("satellites", 0, "a_km"), "metres under a _km key", None),
+    ("scenario", "walker.toml", ("force_model", "h0_km"), "metres under a _km key", None),
+    ("scenario", "walker.toml", ("force_model", "scale_height_km"), "metres under a _km key", None),
+    ("scenario", "walker.toml", ("force_model", "rho0_kgpm3"), "a density 1000 times too large", None),
+    ("scenario", "walker.toml", ("spacecraft", "drag_area_m2"), "cm^2 under a _m2 key", None),
+    ("propagate", "drag.json", ("satellites", 0, "v_eci_mps"), "km/s for m/s", None),
+    ("propagate", "drag.json", ("duration_s",), fh.AS_STRING, None),
+    ("revisit", "revisit_leo200_i65.toml", ("model", "re_m"), "km under a _m key", None),
+])
+def test_unit_mistakes_of_the_issue(env, reader, base, path, mistake, start):
+    """The unit mistakes issue 17 found accepted: each is now refused with a line naming the field."""
+    out = _unit_case(env[0], reader, base, path, mistake, start)
+    assert out.status == "rejected", out.detail
+
+
+def test_the_units_oracle_can_fail(env, monkeypatch):
+    """A reader that accepts mu in km^3/s^2, a velocity in km/s or a number as a string, or that refuses with a
+    message naming another field, is FAIL."""
+    work, _ = env
+    accept = fh.Outcome("propagate", "accepted", "")
+    monkeypatch.setitem(fh.CHECKS, "propagate", lambda data, workdir: accept)
+    for path, mistake in ((("force_model", "mu_m3ps2"), "km^3/s^2 for m^3/s^2"),
+                          (("satellites", 1, "v_eci_mps"), "km/s for m/s"), (("duration_s",), fh.AS_STRING)):
+        out = _unit_case(work, "propagate", "drag.json", path, mistake)
+        assert out.status == "FAIL" and "accepted, but" in out.detail, out.detail
+    elsewhere = fh.Outcome("propagate", "rejected", "keepsim propagate: in.json: epoch_utc: bad")
+    monkeypatch.setitem(fh.CHECKS, "propagate", lambda data, workdir: elsewhere)
+    out = _unit_case(work, "propagate", "drag.json", ("force_model", "re_m"), "km under a _m key")
+    assert out.status == "FAIL" and "no line names re_m" in out.detail, out.detail
+
+
+@pytest.mark.parametrize("case", fh.ISSUE_SIZE_CASES, ids=lambda c: json.dumps(c, sort_keys=True))
+def test_size_requests_of_the_issue(env, case):
+    """The hangs and blow-ups issue 17 found: each is now refused quickly, under the watchdog, naming the knob."""
+    out = fh.check_sizes(json.dumps(case).encode(), env[0])
+    assert out.status == "rejected", out.detail
+
+
+def test_random_size_requests_are_handled(env):
+    work, _ = env
+
+    @settings(max_examples=SIZE_EXAMPLES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(blob=fh.sizes_inputs())
+    def one(blob):
+        out = fh.check_sizes(blob, work)
+        assert out.ok, f"{out.detail}\ninput: {blob[:600]!r}"
+
+    one()
+
+
+def test_the_sizes_watchdog_can_fail(env, monkeypatch):
+    """A child that outlives the time limit, or outgrows the memory limit, is killed and FAIL; the huge requests
+    are the ones that must be refused."""
+    work, _ = env
+    monkeypatch.setattr(fh, "SIZE_TIME_LIMIT_S", 0.5)
+    out = fh.check_sizes(json.dumps({"command": "revisit", "revolutions": 50}).encode(), work)
+    assert out.status == "FAIL" and "no answer within 0.5 s of CPU time" in out.detail, out.detail
+    monkeypatch.undo()
+    monkeypatch.setattr(fh, "SMALL_RUN_RSS_B", 0)
+    monkeypatch.setattr(fh, "SIZE_MEMORY_GROWTH_B", 30 * 2**20)  # below what the imports alone take
+    out = fh.check_sizes(json.dumps({"command": "revisit", "revolutions": 50}).encode(), work)
+    assert out.status == "FAIL" and ("resident set above" in out.detail or "peak resident set" in out.detail), \
+        out.detail
+    monkeypatch.undo()
+    assert fh.must_refuse({"command": "screen", "days": 1e9}) and not fh.must_refuse({"command": "screen",
+                                                                                     "days": 0.01})
+    assert fh.must_refuse({"command": "run", "duration_days": fh.MAX_SPAN_DAYS, "sample_step_s": 1.0})
+    assert fh.must_refuse({"command": "revisit", "thrust_n": 1e12})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -10,7 +11,9 @@ from sim.conjunction.pc.encounter import cov_rtn_to_eci
 from sim.conjunction.pc.estimate import METHODS, probability_of_collision
 from sim.conjunction.pc.monte_carlo import McResult
 from sim.conjunction.pc.plane import PcStatus
+from sim.core.constants import EARTH_MU_M3PS2, EARTH_RE_M
 from sim.core.errors import KeepsimError
+from sim.core.plausible import MAX_ALTITUDE_M, MIN_OBJECT_ALTITUDE_M, MIN_OBJECT_SPEED_MPS
 from sim.io.schema.types import REQUIRED, Field, Section, unit_of
 from sim.io.text import ReadMessages, read_document
 
@@ -54,11 +57,13 @@ def _case_array(src, data, key):
     if isinstance(value, bool) or not isinstance(value, (list, int, float)):
         raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {type(value).__name__}")
     try:
+        elements = np.array(value, dtype=object).ravel()
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {value!r}") from None
-    if any(isinstance(x, bool) for x in np.array(value, dtype=object).ravel()):
-        raise PcInputError(f"{src}: {key}: expected numbers, got a boolean")
+        raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {value!r:.80}") from None
+    odd = next((x for x in elements if isinstance(x, bool) or not isinstance(x, (int, float))), None)
+    if odd is not None:  # numpy reads "7000" and true as numbers: JSON numbers only
+        raise PcInputError(f"{src}: {key}: expected numbers ({unit_of(key).label}), got {odd!r:.40}")
     if key.startswith("cov"):
         if arr.shape not in ((3, 3), (6, 6)):
             raise PcInputError(f"{src}: {key}: expected a 3x3 or 6x6 matrix (m^2), got shape {arr.shape}")
@@ -75,6 +80,25 @@ def _case_array(src, data, key):
             raise PcInputError(f"{src}: {key}: variances (diagonal) must be >= 0, got {np.diag(arr).tolist()}")
         arr = 0.5 * arr + 0.5 * arr.T  # (not (arr + arr.T) / 2: no overflow near 1e308)
     return arr
+
+
+def _check_state(src: str, i: str, r_m: np.ndarray, v_mps: np.ndarray) -> None:
+    """Object ``i``'s state is an Earth orbiter's in SI: altitude above the sphere of Earth's equatorial radius
+    from 100 km to 100,000 km (:mod:`sim.core.plausible`; a position in km is 1000 times too close), a speed of at
+    least 100 m/s (a velocity in km/s is 1000 times too slow) and a bound orbit."""
+    r_norm_m = math.hypot(*r_m)  # (hypot: no overflow near 1e308)
+    alt_m = r_norm_m - EARTH_RE_M
+    if not MIN_OBJECT_ALTITUDE_M <= alt_m <= MAX_ALTITUDE_M:
+        raise PcInputError(f"{src}: r{i}_m: altitude |r| - Re must be in [{MIN_OBJECT_ALTITUDE_M / 1e3:g}, "
+                           f"{MAX_ALTITUDE_M / 1e3:g}] km, got {alt_m / 1e3:.6g} km "
+                           "(positions are inertial, in metres)")
+    speed = math.hypot(*v_mps)
+    if speed < MIN_OBJECT_SPEED_MPS:
+        raise PcInputError(f"{src}: v{i}_mps: speed must be >= {MIN_OBJECT_SPEED_MPS:g} m/s for an orbiting object, "
+                           f"got {speed:.6g} m/s (velocities are in m/s)")
+    if not speed < math.sqrt(2.0 * EARTH_MU_M3PS2 / r_norm_m):
+        raise PcInputError(f"{src}: v{i}_mps: speed {speed:.6g} m/s is not bound to the Earth at |r{i}_m| "
+                           "(escape): velocities are in m/s")
 
 
 def _finite_number(x) -> bool:
@@ -112,6 +136,8 @@ def pc_from_case_file(path) -> dict:
         if key not in _CASE_REQUIRED + _CASE_OPTIONAL:
             raise PcInputError(f"{src}: {key}: unknown field (allowed: {', '.join(_CASE_REQUIRED + _CASE_OPTIONAL)})")
     arr = {k: _case_array(src, data, k) for k in _CASE_REQUIRED if k != "hbr_m"}
+    for i in ("1", "2"):
+        _check_state(src, i, arr["r" + i + "_m"], arr["v" + i + "_mps"])
     hbr = data["hbr_m"]
     if isinstance(hbr, bool) or not isinstance(hbr, (int, float)) or not _finite_number(hbr) or hbr < 0:
         raise PcInputError(f"{src}: hbr_m: expected a finite hard-body radius >= 0 m, got {hbr!r}")

@@ -18,13 +18,15 @@ from sim.forces.atmosphere.vallado import piecewise_density_kgpm3
 MAX_DENSITY_FACTOR = 100.0
 
 
-def implausible_density(rho0_kgpm3: float, h0_m: float) -> str | None:
-    """``None`` if ``rho0`` is within :data:`MAX_DENSITY_FACTOR` of table 8-4 at ``h0``, else the message tail."""
+def implausible_density(rho0_kgpm3: float, h0_m: float, h0_written: str | None = None) -> str | None:
+    """``None`` if ``rho0`` is within :data:`MAX_DENSITY_FACTOR` of table 8-4 at ``h0``, else the message tail;
+    ``h0_written`` quotes the base altitude as the input gave it (``"h0_km = 500"``; default: in km)."""
     ref = float(piecewise_density_kgpm3(h0_m))
     if ref > 0 and math.isfinite(ref) and 1.0 / MAX_DENSITY_FACTOR <= rho0_kgpm3 / ref <= MAX_DENSITY_FACTOR:
         return None
+    where = h0_written if h0_written is not None else f"{h0_m / 1e3:g} km"
     return (f"must be within a factor {MAX_DENSITY_FACTOR:g} of the mean atmosphere at the base altitude "
-            f"({h0_m / 1e3:g} km: {ref:.4g} kg/m^3, Vallado table 8-4), got {rho0_kgpm3:.6g} kg/m^3 "
+            f"({where}: {ref:.4g} kg/m^3, Vallado table 8-4), got {rho0_kgpm3:.6g} kg/m^3 "
             "(a unit mistake in the density or the base altitude?)")
 
 

@@ -245,7 +245,7 @@ def _exponential(s: _Spec) -> ExponentialAtmosphere:
     h0 = s.plausible("h0_m", s.number("h0_m", "m", required=True), "atmosphere_h0_m")
     scale = s.number("scale_height_m", "m", lo=0.0, lo_open=True, required=True)
     s.plausible("scale_height_m", scale, "scale_height_m")
-    tail = implausible_density(rho0, h0)
+    tail = implausible_density(rho0, h0, f"h0_m = {h0:g}")
     if tail is not None:
         s.fail("rho0_kgpm3", tail)
     return ExponentialAtmosphere(rho0_kgpm3=rho0, h0_m=h0, scale_height_m=scale)

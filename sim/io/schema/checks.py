@@ -112,7 +112,7 @@ def exponential_density(v: dict, ctx: dict) -> list:
     rho0, h0 = v.get("rho0_kgpm3"), v.get("h0_m")
     if rho0 is None or h0 is None:
         return []
-    problem = implausible_density(rho0, h0)
+    problem = implausible_density(rho0, h0, f"h0_km = {h0 / 1e3:g}")
     return [] if problem is None else [("rho0_kgpm3", problem)]
 
 

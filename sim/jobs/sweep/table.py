@@ -53,8 +53,8 @@ def row_schema(param_types: dict[str, str]):
     cols += [(f"dv_sat_p{p}_mps", f64) for p in PERCENTILES] + [("dv_sat_max_mps", f64)]
     cols += [("sat_dv_mps", pa.list_(f64)), ("drag_dv_mps", f64), ("propellant_used_kg", f64),
              ("n_manoeuvres", i64), ("n_executed", i64), ("n_refused", i64), ("n_reentered", i64),
-             ("n_propellant_exhausted", i64), ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64), ("max_abs_dev_along_track_m", f64),
-             ("n_conjunctions", i64), ("wall_time_s", f64)]
+             ("n_propellant_exhausted", i64), ("n_sats_out_of_box", i64), ("min_time_in_box_fraction", f64),
+             ("max_abs_dev_along_track_m", f64), ("n_conjunctions", i64), ("wall_time_s", f64)]
     types = {"float": f64, "int": i64, "bool": pa.bool_(), "str": pa.string()}
     cols += [(name, types[t]) for name, t in param_types.items()]
     return pa.schema(cols)
