@@ -273,7 +273,8 @@ def test_factory_builds_every_model(tmp_path):
     ({"model": "exponential", "rho0_kgpm3": 3.614e-17, "h0_m": 700e3, "scale_height_m": 88667.0},
      "drag.atmosphere.rho0_kgpm3: must be within a factor 100"),
     ({"model": "exponential", "rho0_kgpm3": 3.614e-14, "h0_m": 700.0, "scale_height_m": 88667.0},
-     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude (h0_m = 700:"),
+     "drag.atmosphere.rho0_kgpm3: must be within a factor 100 of the mean atmosphere at the base altitude "
+     "(h0_m = 700:"),
     ({"model": "jacchia"}, "drag.atmosphere.model: must be one of"),
     ({}, "drag.atmosphere.model: missing"),
     ({"model": "nrlmsis"}, "drag.atmosphere.solar_activity: missing"),
