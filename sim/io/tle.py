@@ -41,7 +41,7 @@ from sgp4.api import WGS72, Satrec, SatrecArray
 
 from sim.core.errors import KeepsimError
 from sim.core.time import as_epoch
-from sim.io.ccsds import parse_ccsds_time
+from sim.io.ccsds import check_omm, parse_ccsds_time
 
 __all__ = [
     "Catalogue",
@@ -317,6 +317,7 @@ def _catalogue(rows, source: str) -> Catalogue:
 def parse_omm_kvn(text: str, source: str = "<string>") -> Catalogue:
     """Parse one or several KVN OMMs (each starting with ``CCSDS_OMM_VERS``); units in ``[...]`` and
     ``COMMENT`` lines are ignored. Raises :class:`TLEFormatError` with the line of the bad keyword."""
+    check_omm(text, source)  # an unknown keyword names its file and line (CcsdsFormatError), as in a CDM
     messages: list[tuple[int, dict[str, str], dict[str, int]]] = []
     for k, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
@@ -349,6 +350,7 @@ def parse_omm_xml(text: str, source: str = "<string>") -> Catalogue:
         segments = list(_omm.parse_xml(io.StringIO(text)))
     except Exception as exc:  # ElementTree.ParseError or a missing element
         raise TLEFormatError(source, 0, "XML", f"not a readable OMM document ({exc})") from None
+    check_omm(text, source)  # an unknown keyword names its file and line (CcsdsFormatError), as in a CDM
     return _catalogue([_omm_satrec(f, source, 0) for f in segments], source)
 
 

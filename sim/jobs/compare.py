@@ -104,6 +104,12 @@ def _after_acquisition(samples: pd.DataFrame, col: str, box: float | None) -> np
     return np.concatenate(out) if out else np.array([np.nan])
 
 
+def _nan_stat(stat, values: np.ndarray, *args) -> float:
+    """``stat`` over the finite ``values`` (NaN, and no warning, when there are none: a policy that does not
+    track the along-track deviation)."""
+    return float(stat(values, *args)) if np.isfinite(values).any() else float("nan")
+
+
 def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
     """One row of ``comparison.csv`` from a finished run directory."""
 
@@ -136,8 +142,8 @@ def comparison_row(policy: str, run_dir: Path, summary: dict) -> dict:
         "drag_floor_nominal_per_sat_per_year_mps": _mean_of(sats, "drag_floor_nominal_mps") / years,
         "mean_altitude_avg_km": _mean_of(sats, "mean_altitude_avg_km"),
         "mean_altitude_end_km": _mean_of(sats, "mean_altitude_end_km"),
-        "max_abs_dev_along_track_m": float(np.nanmax(dev)),
-        "p99_abs_dev_along_track_m": float(np.nanpercentile(dev, 99)),
+        "max_abs_dev_along_track_m": _nan_stat(np.nanmax, dev),
+        "p99_abs_dev_along_track_m": _nan_stat(np.nanpercentile, dev, 99),
         "along_track_box_m": box,
         "time_in_box_fraction": float(np.mean(tib)) if tib else None,
         "reentered": int(summary["totals"].get("n_reentered", 0)),

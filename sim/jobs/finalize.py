@@ -169,4 +169,4 @@ def summarise(scenario, opts, sim, setup, samples, manoeuvres, wall: float) -> d
 def rrd_meta(scenario) -> dict:
     earth = earth_model(scenario)
     return {"epoch_utc": scenario.epoch_utc, "re_m": earth.re_m, "flattening": earth.flattening,
-            "name": scenario.name}
+            "name": scenario.name, "formation_pairs": pairs_from_scenario(scenario)}

@@ -140,7 +140,7 @@ class _Progress:
     def __init__(self, duration_ns: int, enabled: bool) -> None:
         self.duration_ns = duration_ns
         self.bar = Progress(duration_ns / 86400e9, "keepsim run", unit="d", enabled=enabled,
-                            fmt="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} d simulated "
+                            fmt="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} d simulated "
                                 "[{elapsed} elapsed, ETA {remaining}]{postfix}")
         self.enabled = self.bar.enabled
         self.t_last = 0.0

@@ -134,7 +134,7 @@ def screen_scenario(scenario, days: float, catalog=None, pc_threshold: float | N
     rows, cdms = [], []
     t0, end = 0.0, days * 86400.0
     bar = Progress(days, "keepsim screen", unit="d", enabled=progress,
-                   fmt="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} d screened "
+                   fmt="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} d screened "
                        "[{elapsed} elapsed, ETA {remaining}]{postfix}")
     while t0 < end - 1e-6:
         span = min(WINDOW_S, end - t0)

@@ -23,6 +23,7 @@ from sim.io.ccsds import (
     OemSegment,
     Opm,
     OpmManeuver,
+    check_omm,
     format_ccsds_time,
     format_cdm,
     opm_maneuvers_from_plan,
@@ -332,6 +333,19 @@ def test_oem_round_trip(tmp_path):
     assert read_oem(path).segments[0].t_ns.tolist() == segs[0].t_ns.tolist()
 
 
+def test_oem_segment_mixing_lines_with_and_without_accelerations_is_read_without_them():
+    """CCSDS 502.0-B-2/-B-3 sec. 5.2.4: the acceleration is optional per data line. A segment mixing both is read
+    (positions and velocities of every line) with its accelerations unavailable, as Orekit reads it
+    (``tests/io/test_ccsds_roundtrip.py`` parses the same text with Orekit); all lines with one keep them."""
+    mixed = HAND_OEM.replace("2026-01-01T00:00:30 6999.9 225 0 -0.24 7.49 0 -0.008 0.0 0.0",
+                             "2026-01-01T00:00:30 6999.9 225 0 -0.24 7.49 0")
+    a, b = parse_oem(mixed, "mixed.oem").segments
+    assert b.a_eci_mps2 is None and b.r_eci_m.shape == b.v_eci_mps.shape == (2, 3)
+    np.testing.assert_allclose(b.r_eci_m[1], [6999.9e3, 225e3, 0.0], rtol=REL_ULP)
+    np.testing.assert_allclose(b.v_eci_mps[0], [0.0, 7500.0, 0.0], rtol=REL_ULP)
+    assert parse_oem(HAND_OEM).segments[1].a_eci_mps2.shape == (2, 3)
+
+
 @pytest.mark.parametrize(("edit", "message"), [
     (lambda t: t.replace("TIME_SYSTEM = UTC", "TIME_SYSTEM = TAI", 1), r"hand.oem:11: TIME_SYSTEM: only UTC"),
     (lambda t: t.replace("2026-01-01T00:02:00 6853.2", "2026-01-01T00:00:30 6853.2"),
@@ -515,6 +529,67 @@ def test_unknown_cdm_keyword_is_an_error_or_a_warning_when_lenient():
         read_cdm(path)
     cdm = read_cdm(path, strict=False)
     assert cdm.relative["WRONG_KEYWORD"] == "123" and len(cdm.warnings) == 1 and "WRONG_KEYWORD" in cdm.warnings[0]
+
+
+@needs_external
+def test_unknown_omm_keyword_is_an_error_naming_file_line_and_keyword():
+    """Orekit's ``OMM-wrong-keyword.txt`` (``WRONG_KEYWORD = 123`` at line 9) and a hand-made XML OMM with a
+    misspelt ``BSTAR`` are refused by every reader of OMMs (``screen --catalog`` and ``[[imports]]`` read them
+    through :func:`sim.io.tle.read_catalogue` and the OMM parsers): the CDM's rule, without ``--lenient``, which
+    no OMM caller has; ``strict=False`` of :func:`check_omm` gives the warning instead."""
+    from sim.io.tle import parse_omm_xml, read_catalogue
+
+    omm = OREKIT_CCSDS / "odm" / "omm"
+    with pytest.raises(CcsdsFormatError, match=r"^OMM-wrong-keyword.txt:9: WRONG_KEYWORD: unknown OMM keyword "
+                                               r"\(not in CCSDS 502.0-B-2/-B-3\)$"):
+        read_catalogue(omm / "OMM-wrong-keyword.txt")
+    xml = (omm / "OMMExample4.xml").read_text().replace("<BSTAR>-.47102E-5</BSTAR>", "<BSTARR>-.47102E-5</BSTARR>")
+    line = next(k for k, ln in enumerate(xml.splitlines(), start=1) if "BSTARR" in ln)
+    with pytest.raises(CcsdsFormatError, match=rf"^starlette.xml:{line}: BSTARR: unknown OMM keyword"):
+        parse_omm_xml(xml, "starlette.xml")
+    warned = check_omm((omm / "OMM-wrong-keyword.txt").read_text(), "w.omm", strict=False)
+    assert warned == ("w.omm:9: WRONG_KEYWORD: unknown OMM keyword (not in CCSDS 502.0-B-2/-B-3); not interpreted",)
+
+
+@needs_external
+def test_every_valid_omm_of_orekit_has_only_standard_keywords():
+    """OMM 2.0 and 3.0 keywords (Orekit's examples: covariance, spacecraft parameters, SGP4-XP's BTERM and AGOM,
+    USER_DEFINED_*), in KVN and XML, are all known; an ``<ndm>`` of several OMMs is checked message by message."""
+    files = [f for f in sorted((OREKIT_CCSDS / "odm" / "omm").iterdir()) if "wrong-keyword" not in f.name]
+    assert len(files) >= 13
+    for f in files:
+        assert check_omm(f.read_text(), f.name) == ()
+    one = (OREKIT_CCSDS / "odm" / "omm" / "OMMExample4.xml").read_text().split("\n", 1)[1]
+    assert check_omm(f"<ndm>{one}{one.replace('MEAN_ANOMALY', 'MEAN_ANOMALIE')}</ndm>", "two.xml",
+                     strict=False)[0].startswith("two.xml:")
+
+
+@needs_external
+def test_unknown_oem_or_opm_keyword_is_an_error_naming_file_line_and_keyword():
+    """The same rule for the OEM and the OPM: Orekit's ``OEM-wrong-keyword.txt`` (line 19, META block) and
+    ``OPM-wrong-keyword.txt`` (line 11; its TAI time system, which keepsim refuses first, made UTC)."""
+    with pytest.raises(CcsdsFormatError, match=r"OEM-wrong-keyword.txt:19: WRONG_KEYWORD: unknown OEM keyword in "
+                                               r"the META block \(not in CCSDS 502.0-B-2/-B-3\)$"):
+        read_oem(OREKIT_CCSDS / "odm" / "oem" / "OEM-wrong-keyword.txt")
+    opm = (OREKIT_CCSDS / "odm" / "opm" / "OPM-wrong-keyword.txt").read_text().replace("TAI", "UTC")
+    with pytest.raises(CcsdsFormatError, match=r"^w.opm:11: WRONG_KEYWORD: unknown OPM keyword"):
+        parse_opm(opm, "w.opm")
+    with pytest.raises(CcsdsFormatError, match=r"^h.oem:4: ORIGINATR: unknown OEM keyword in the header"):
+        parse_oem(HAND_OEM.replace("ORIGINATOR", "ORIGINATR", 1), "h.oem")
+
+
+@needs_external
+def test_every_valid_oem_and_opm_of_orekit_has_only_standard_keywords():
+    """Orekit's OEM and OPM examples (USEABLE_START_TIME, REF_FRAME_EPOCH, Keplerian elements, covariance,
+    USER_DEFINED_*): none is refused for a keyword (some are for their time system, as documented)."""
+    files = [(read_oem, f) for f in sorted((OREKIT_CCSDS / "odm" / "oem").iterdir())]
+    files += [(read_opm, f) for f in sorted((OREKIT_CCSDS / "odm" / "opm").iterdir())]
+    assert len(files) > 50
+    for read, f in files:
+        try:
+            read(f)
+        except CcsdsFormatError as exc:
+            assert "unknown O" not in str(exc) or "wrong-keyword" in f.name, str(exc)
 
 
 @needs_external

@@ -8,6 +8,9 @@
   the scenario epoch applied to keepsim's inertial state) to ``CDM_FRAME_TOLERANCE_M``; before the fix the
   TEME state labelled EME2000 was 41 km off.
 - OPM: state and manoeuvres as Orekit reads them; ``ccsds-ndm`` reads the OEM, OPM and CDM.
+- Read alike: an OEM segment mixing lines with and without accelerations (both drop the accelerations), and
+  the OMMs both refuse for an unknown keyword.
+- The export's burn-epoch states follow the run's own trajectory, drag included (``BURN_STATE_TOLERANCE_M``).
 
 Orekit needs no data files here beyond the UTC-TAI table, written from keepsim's own leap-second table; the
 Earth is given to Orekit's CCSDS parsers as a bare centre (no JPL ephemerides are needed for Earth-centred
@@ -17,6 +20,7 @@ messages). One JVM for the module.
 from __future__ import annotations
 
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,6 +159,112 @@ def test_orekit_interpolates_keepsim_oem_between_nodes_within_the_stated_toleran
             pv = prop.propagate(orekit.date(EPOCH + np.timedelta64(int(t_ns), "ns"))).getPVCoordinates()
             worst = max(worst, float(np.linalg.norm(_xyz(pv.getPosition()) - x)))
     assert worst < OEM_TOLERANCE_M, f"Orekit interpolation off by {worst:.3g} m"
+
+
+OREKIT_OMM = Path(__file__).resolve().parents[3] / "shared" / "reference" / "external" / "orekit_ccsds" / "odm" / "omm"
+
+
+@pytest.mark.skipif(not OREKIT_OMM.is_dir(), reason="shared/reference/external not beside the clone")
+def test_orekit_and_keepsim_refuse_the_same_omms_for_their_keywords(orekit, tmp_path):
+    """Orekit's ``OMM-wrong-keyword.txt`` and a hand-made XML OMM with a misspelt ``BSTAR`` are refused by both
+    Orekit's ``OmmParser`` and keepsim (:func:`sim.io.ccsds.check_omm`); the standard's examples by neither."""
+    from sim.io.ccsds import CcsdsFormatError, check_omm
+
+    xml = (OREKIT_OMM / "OMMExample4.xml").read_text().replace("<BSTAR>-.47102E-5</BSTAR>",
+                                                               "<BSTARR>-.47102E-5</BSTARR>")
+    (tmp_path / "misspelt.xml").write_text(xml)
+    cases = {OREKIT_OMM / "OMM-wrong-keyword.txt": True, tmp_path / "misspelt.xml": True,
+             OREKIT_OMM / "OMMExample1.txt": False, OREKIT_OMM / "OMMExample4.xml": False,
+             OREKIT_OMM / "OMM-with-units.xml": False}
+    for path, refused in cases.items():
+        try:
+            orekit.parser.buildOmmParser().parseMessage(orekit.source(path))
+            orekit_refuses = False
+        except Exception:  # org.orekit.errors.OrekitException (unexpected keyword / element)
+            orekit_refuses = True
+        try:
+            check_omm(path.read_text(), path.name)
+            keepsim_refuses = False
+        except CcsdsFormatError:
+            keepsim_refuses = True
+        assert orekit_refuses == keepsim_refuses == refused, path.name
+
+
+#: Largest error of a burn-epoch state of the export (propagated from a sample up to 150 s away, with the
+#: residual acceleration fitted on the samples around the burn) against the run's own trajectory, m.
+#: Measured (2026-12, 400 km, 10 m^2 / 260 kg, run sampled every 300 s): 0.24 mm, against 73 mm when the
+#: states were propagated under gravity alone.
+BURN_STATE_TOLERANCE_M = 1e-3
+
+
+def test_burn_epoch_states_follow_the_run_with_its_drag(dense_run, monkeypatch):
+    """The run's samples every 300 s (as a default run gives them) yield the states at the burns that its 60 s
+    samples give (those propagate at most 30 s from a sample: ~1 um) to BURN_STATE_TOLERANCE_M; propagated
+    under gravity alone, as before, they were centimetres off (the run's drag, ~7e-6 m/s^2 here)."""
+    import sim.jobs.export.oem as export_oem
+    from sim.jobs.export.job import STATE_COLUMNS
+
+    samples, manoeuvres = read_table(dense_run, "samples"), read_table(dense_run, "manoeuvres")
+    burns = export_oem.burn_impulses(manoeuvres)
+    fitted, gravity_only = [], []
+    for sid, g in samples.groupby("sat_id"):
+        g = g.sort_values("t_ns")
+        t, x = g["t_ns"].to_numpy(np.int64), g[list(STATE_COLUMNS)].to_numpy(float)
+        truth = {a[0][0]: a[1][0] for a in export_oem.arc_nodes(t, x, burns.get(sid, []))[1:]}
+        coarse = t % 300_000_000_000 == 0
+        off_grid = [tb for tb, _ in burns.get(sid, []) if tb % 300_000_000_000 and t[coarse][0] < tb < t[-1]]
+        for errors in (fitted, gravity_only):
+            with monkeypatch.context() as m:
+                if errors is gravity_only:  # as before: no residual acceleration
+                    m.setattr(export_oem, "residual_acceleration_rtn", lambda *_args: np.zeros(3))
+                errors += [np.linalg.norm(a[1][0][:3] - truth[a[0][0]][:3])
+                           for a in export_oem.arc_nodes(t[coarse], x[coarse], burns.get(sid, []))[1:]
+                           if a[0][0] in off_grid]
+    assert len(fitted) >= 4
+    assert max(fitted) < BURN_STATE_TOLERANCE_M, f"burn-epoch state off by {max(fitted):.3g} m"
+    assert max(gravity_only) > 10 * BURN_STATE_TOLERANCE_M  # the defect this pins: drag left out
+
+
+#: An OEM segment mixing data lines with and without accelerations (CCSDS 502.0-B-2/-B-3 sec. 5.2.4).
+MIXED_ACCELERATION_OEM = """CCSDS_OEM_VERS = 2.0
+CREATION_DATE = 2026-01-01T00:00:00
+ORIGINATOR = KEEPSIM TESTS
+META_START
+OBJECT_NAME = SAT-M
+OBJECT_ID = 2026-001M
+CENTER_NAME = EARTH
+REF_FRAME = EME2000
+TIME_SYSTEM = UTC
+START_TIME = 2026-01-01T00:00:00
+STOP_TIME = 2026-01-01T00:02:00
+INTERPOLATION = HERMITE
+INTERPOLATION_DEGREE = 2
+META_STOP
+2026-01-01T00:00:00 6878.137 0.0 0.0 0.0 7.612607 0.0 -0.008425 0.0 0.0
+2026-01-01T00:01:00 6871.9 456.3 12.5 -0.2082 7.6058 0.2079
+2026-01-01T00:02:00 6853.2 911.8 25.0 -0.4159 7.5853 0.4153 -0.008395 -0.000559 -0.0000153
+"""
+
+
+def test_orekit_and_keepsim_read_an_oem_mixing_lines_with_and_without_accelerations_alike(orekit, tmp_path):
+    """Orekit accepts the mixed segment and, since one line has no acceleration, drops the accelerations of the
+    whole segment (``CartesianDerivativesFilter.USE_PV``); keepsim reads the same positions and velocities and
+    no accelerations (``a_eci_mps2`` None)."""
+    from org.orekit.utils import CartesianDerivativesFilter
+
+    from sim.io.ccsds import read_oem
+
+    path = tmp_path / "mixed.oem"
+    path.write_text(MIXED_ACCELERATION_OEM)
+    seg = orekit.parser.buildOemParser().parseMessage(orekit.source(path)).getSegments().get(0)
+    assert seg.getData().getAvailableDerivatives() == CartesianDerivativesFilter.USE_PV
+    (mine,) = read_oem(path).segments
+    assert mine.a_eci_mps2 is None
+    coords = seg.getCoordinates()
+    assert coords.size() == len(mine.t_ns) == 3
+    for k in range(3):
+        assert np.array_equal(_xyz(coords.get(k).getPosition()), mine.r_eci_m[k])
+        assert np.array_equal(_xyz(coords.get(k).getVelocity()), mine.v_eci_mps[k])
 
 
 def test_orekit_reads_an_eme2000_oem_on_the_true_eme2000_positions(orekit, dense_run, tmp_path):

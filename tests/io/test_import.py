@@ -290,3 +290,13 @@ def test_cdm_or_opm_is_not_an_import_format(tmp_path):
     shutil.copy(EXTERNAL / "orekit_ccsds" / "cdm" / "CDMExample1.xml", tmp_path)
     with pytest.raises(ImportFileError, match="a CCSDS CDM is not an import format"):
         read_import(tmp_path / "CDMExample1.xml", None, np.datetime64("2010-03-13T22:37:52", "ns"))
+
+
+@needs_external
+def test_omm_with_an_unknown_keyword_is_refused_naming_its_line(tmp_path):
+    """Orekit's ``OMM-wrong-keyword.txt`` in ``[[imports]]``: one error naming the import, the file, line 9 and
+    the keyword (the rule of every CCSDS reader; an import has no lenient mode)."""
+    shutil.copy(EXTERNAL / "orekit_ccsds" / "odm" / "omm" / "OMM-wrong-keyword.txt", tmp_path)
+    msg = one_error(scenario(tmp_path, "2007-03-05T12:00:00Z", '[[imports]]\nfile = "OMM-wrong-keyword.txt"\n'))
+    assert "imports[0].file: OMM-wrong-keyword.txt:9: WRONG_KEYWORD: unknown OMM keyword" in msg
+    assert "(read as OMM)" in msg

@@ -23,7 +23,16 @@ from hypothesis import strategies as st
 from sim.core.constants import DEFAULT_EARTH, EARTH_FLATTENING, EARTH_MU_M3PS2, EARTH_RE_M
 from sim.record.rerun import RecordingMeta, RerunRecorder, plane_rgba, read_rrd, write_rrd
 from sim.record.rerun.colours import INACTIVE_RGBA, plane_angles_deg
-from sim.record.rerun.dense import BYTES_PER_POINT_BUDGET, _move, dense_plan, dense_track
+from sim.record.rerun.dense import (
+    BYTES_PER_POINT_BUDGET,
+    BYTES_PER_SAT_DAY_BUDGET,
+    DEFAULT_DENSE_STEP_S,
+    MAX_DENSE_POINTS,
+    _move,
+    chord_sagitta,
+    dense_plan,
+    dense_track,
+)
 from sim.record.rerun.read import _split_path
 from tests.tolerances import ONE_M
 
@@ -34,7 +43,8 @@ FLOAT64_RTOL = 1e-15
 ONE_NS = 1
 ONE_MICRODEG = 1e-6
 EPOCH = "2026-01-01T00:00:00Z"
-#: Sample step of the synthetic tables: 10 min, so that the 60 s dense track has 9 points between samples.
+#: Sample step of the synthetic tables: 10 min, so that a 60 s dense track (the tests' step; the default is
+#: coarser) has 9 points between samples.
 STEP_NS = 600 * 1_000_000_000
 DENSE_NS = 60 * 1_000_000_000
 
@@ -107,7 +117,8 @@ def recorded(tmp_path_factory):
     samples, manoeuvres, events, plane, ids = make_tables()
     samples["dev_radial_m"] = 0.5 * samples["along_track_m"].fillna(0.0)
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
-    meta = {"epoch_utc": EPOCH, "run_name": "synthetic", "re_m": EARTH_RE_M, "flattening": EARTH_FLATTENING}
+    meta = {"epoch_utc": EPOCH, "run_name": "synthetic", "re_m": EARTH_RE_M, "flattening": EARTH_FLATTENING,
+            "dense_step_s": DENSE_NS / 1e9}
     write_rrd(path, samples, manoeuvres, events, meta, formation=make_formation())
     return read_rrd(path), samples, manoeuvres, events, plane, ids
 
@@ -169,11 +180,28 @@ def test_dense_track_edges(shape):
 
 
 def test_dense_plan_keeps_the_budget():
-    assert dense_plan(24, 86400.0) == (60.0, 86400.0)
+    assert dense_plan(24, 86400.0) == (DEFAULT_DENSE_STEP_S, 86400.0)
     step, span = dense_plan(24, 365.25 * 86400.0)                 # the demo: 24 satellites, a year
-    assert step == 300.0 and 24 * span / step <= 500_000 + 1
-    step, span = dense_plan(24, 10 * 86400.0, max_points=24 * 10 * 86400 // 120)
-    assert (step, span) == (120.0, 10 * 86400.0)
+    assert step == DEFAULT_DENSE_STEP_S and 24 * span / step <= MAX_DENSE_POINTS + 1
+    step, span = dense_plan(24, 10 * 86400.0, 60.0, max_points=24 * 10 * 86400 // 120)
+    assert (step, span) == (120.0, 10 * 86400.0)                    # a finer step is coarsened first
+
+
+def test_default_step_draws_arcs_not_chords():
+    """At the default step the chord between two dense points stays within 1 % of the radius from the arc,
+    for a 550 km orbit and down to 220 km; measured on a dense track as well as by the formula."""
+    one_percent = 0.01
+    a_m = EARTH_RE_M + 550e3
+    period_s = 2 * np.pi * np.sqrt(a_m**3 / EARTH_MU_M3PS2)
+    assert chord_sagitta(DEFAULT_DENSE_STEP_S, period_s) <= 0.0087
+    low_period_s = 2 * np.pi * np.sqrt((EARTH_RE_M + 220e3) ** 3 / EARTH_MU_M3PS2)
+    assert chord_sagitta(DEFAULT_DENSE_STEP_S, low_period_s) <= one_percent
+    r, v = _circular_states(0.2, 0.9, np.array([0.0, 2 * np.pi * 3600.0 / period_s]), a_m)
+    t = np.array([0, 3600], dtype=np.int64) * 1_000_000_000
+    _, s_d, _ = dense_track(t, np.concatenate([r, v], axis=1), int(DEFAULT_DENSE_STEP_S * 1e9))
+    mid = 0.5 * (s_d[1:, :3] + s_d[:-1, :3])                          # chord midpoints: the deepest points
+    depth = 1.0 - np.linalg.norm(mid, axis=1) / a_m
+    np.testing.assert_allclose(depth.max(), chord_sagitta(DEFAULT_DENSE_STEP_S, period_s), rtol=1e-3)
 
 
 def test_paths_join_consecutive_positions(recorded):
@@ -205,7 +233,7 @@ def test_earth_fixed_option_rotates_the_positions(tmp_path, recorded):
     from sim.core.time import gmst_rad, parse_epoch_utc
 
     out, samples, manoeuvres, events, *_ = recorded
-    meta = RecordingMeta(epoch_utc=EPOCH, earth_fixed=True)
+    meta = RecordingMeta(epoch_utc=EPOCH, earth_fixed=True, dense_step_s=DENSE_NS / 1e9)
     write_rrd(tmp_path / "e.rrd", samples, manoeuvres, events, meta)
     fixed = _sorted(read_rrd(tmp_path / "e.rrd")["positions"], "sat_id", "t_ns")
     inertial = _sorted(out["positions"], "sat_id", "t_ns")
@@ -326,17 +354,23 @@ def test_nothing_empty_without_along_track(tmp_path):
 
 
 def test_dense_size_budget(tmp_path):
-    """24 satellites, one day sampled hourly: the recording stays within the stated bytes per dense point."""
-    samples, manoeuvres, events, *_ = make_tables(n_sats=24, n_times=25, n_planes=3)
-    samples["status"] = "active"
-    samples["t_ns"] *= 6                                              # hourly samples
-    manoeuvres["t_ns"] *= 6
-    events["t_ns"] *= 6
-    write_rrd(tmp_path / "b.rrd", samples, manoeuvres, events, {"epoch_utc": EPOCH})
-    n_points = 24 * (24 * 60 + 1)
-    per_point = (tmp_path / "b.rrd").stat().st_size / n_points
-    print(f"\n{per_point:.0f} bytes per dense point, {per_point * 1440 / 1e3:.0f} kB per satellite-day at 60 s")
+    """24 satellites sampled hourly at the default step: each further day of recording stays within the stated
+    bytes per dense point and per satellite-day (the difference of a 3-day and a 1-day recording; the fixed
+    part, static entities and chunk headers, is printed)."""
+    size = {}
+    for days in (1, 3):
+        samples, manoeuvres, events, *_ = make_tables(n_sats=24, n_times=24 * days + 1, n_planes=3)
+        samples["status"] = "active"
+        for table in (samples, manoeuvres, events):
+            table["t_ns"] *= 6                                          # hourly samples
+        write_rrd(tmp_path / f"{days}.rrd", samples, manoeuvres, events, {"epoch_utc": EPOCH})
+        size[days] = (tmp_path / f"{days}.rrd").stat().st_size
+    per_sat_day = (size[3] - size[1]) / 2 / 24
+    per_point = per_sat_day / (86400 / DEFAULT_DENSE_STEP_S)
+    print(f"\n{per_point:.0f} bytes per dense point, {per_sat_day / 1e3:.1f} kB per satellite-day at "
+          f"{DEFAULT_DENSE_STEP_S:.0f} s; fixed part {(size[1] - 24 * per_sat_day) / 1e6:.2f} MB")
     assert per_point <= BYTES_PER_POINT_BUDGET
+    assert per_sat_day <= BYTES_PER_SAT_DAY_BUDGET
 
 
 def test_formation_round_trip(recorded):
@@ -359,7 +393,8 @@ def test_formation_rtn_is_dense_from_the_two_tracks(tmp_path):
 
     samples, manoeuvres, events, *_ = make_tables()
     pair = make_formation().assign(chief="S000", deputy="S002")
-    write_rrd(tmp_path / "r.rrd", samples, manoeuvres, events, {"epoch_utc": EPOCH}, formation=pair)
+    write_rrd(tmp_path / "r.rrd", samples, manoeuvres, events, {"epoch_utc": EPOCH, "dense_step_s": DENSE_NS / 1e9},
+              formation=pair)
     rtn = _sorted(read_rrd(tmp_path / "r.rrd")["formation_rtn"], "t_ns")
     assert (np.diff(rtn["t_ns"]) == DENSE_NS).all()                   # dense, not the table's 10 min
     cols = ["x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps"]
@@ -373,7 +408,8 @@ def test_formation_rtn_is_dense_from_the_two_tracks(tmp_path):
 def test_streaming_in_chunks_equals_one_shot(tmp_path, recorded):
     out, samples, manoeuvres, events, *_ = recorded
     rec = RerunRecorder(batch_rows=7)                   # flushes mid-run: dense tracks and paths continue across
-    rec.start(RecordingMeta(epoch_utc=EPOCH, run_name="chunks"), spawn=False, rrd_path=tmp_path / "s.rrd")
+    rec.start(RecordingMeta(epoch_utc=EPOCH, run_name="chunks", dense_step_s=DENSE_NS / 1e9), spawn=False,
+              rrd_path=tmp_path / "s.rrd")
     by_time = samples.sort_values("t_ns", kind="stable")
     for _, chunk in by_time.groupby(by_time["t_ns"] // (10 * STEP_NS), sort=True):
         rec.on_samples(chunk)
@@ -563,3 +599,119 @@ def test_live_stream_to_a_rerun_server(tmp_path):
     assert (out["text_log"]["entity"] == "log/manoeuvres").sum() == len(manoeuvres)
     assert len(out["burns"]) == (manoeuvres["status"] == "executed").sum()
     assert "/map" in set(out["blueprint"]["space_origin"])
+
+
+def _blueprint_entities(path) -> set[str]:
+    """Every entity path of the recording's blueprints (views, their properties and overrides)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    return {ch.entity_path for store in reader.blueprints() for ch in reader.stream(store=store)}
+
+
+def test_current_position_marker_is_one_point_per_satellite_and_time(recorded, tmp_path):
+    """The 3-D and map views mark each satellite's current position: its ``position`` entity holds one point
+    per satellite and dense time, drawn latest-at (no time range on the view) and larger than the orbit line;
+    only the path segments and burns are drawn as the trail of the last orbit (per-entity overrides)."""
+    from rerun.chunk import RrdReader
+
+    out, samples, *_ = recorded
+    pos, geo = out["positions"], out["map"]
+    for table in (pos, geo):
+        assert not table.duplicated(["sat_id", "t_ns"]).any()               # one point per satellite and time
+        assert set(table["sat_id"]) == set(samples["sat_id"])
+        assert (table.groupby("sat_id").size() == pos.groupby("sat_id").size()).all()
+    samples, manoeuvres, events, *_ = make_tables()
+    path = tmp_path / "m.rrd"
+    write_rrd(path, samples, manoeuvres, events, {"epoch_utc": EPOCH})
+    radii = {}
+    for ch in RrdReader(path).stream():
+        b = ch.to_record_batch()
+        for arch in ("Points3D", "LineStrips3D", "Points2D", "LineStrips2D"):
+            if ch.entity_path.startswith(("/fleet/S000/", "/map/S000/")) and f"{arch}:radii" in b.schema.names:
+                radii[ch.entity_path] = -float(b.column(f"{arch}:radii").flatten()[0].as_py())   # ui points < 0
+    assert radii["/fleet/S000/position"] >= 4 * radii["/fleet/S000/path"]
+    assert radii["/map/S000/position"] >= 4 * radii["/map/S000/path"]
+    entities = _blueprint_entities(path)
+    overridden = {e.split("/ViewContents/overrides", 1)[1].removesuffix("/visualizers") for e in entities
+                  if "/ViewContents/overrides/" in e}
+    sats = [rr.escape_entity_path_part(s) for s in samples["sat_id"].unique()]
+    assert overridden == ({f"/fleet/{s}/path" for s in sats} | {f"/fleet/{s}/burns" for s in sats}
+                          | {f"/map/{s}/path" for s in sats})
+    view_ranges = [e for e in entities if e.endswith("/VisibleTimeRanges") and "/ViewContents/" not in e]
+    assert not view_ranges                                                  # the views themselves: latest-at
+
+
+def test_no_chords_before_the_dense_span(tmp_path):
+    """Before the dense span only the samples are sent, as markers: no path segment spans more than a step."""
+    samples, manoeuvres, events, *_ = make_tables()
+    rec = RerunRecorder(dense_step_s=DENSE_NS / 1e9)
+    rec.dense_from_ns = 30 * STEP_NS
+    rec.start({"epoch_utc": EPOCH}, rrd_path=tmp_path / "c.rrd")
+    rec.on_samples(samples)
+    rec.close()
+    out = read_rrd(tmp_path / "c.rrd")
+    paths = out["paths"]
+    chord = np.hypot.reduce((paths[["x_km", "y_km", "z_km"]].to_numpy()
+                             - paths[["first_x_km", "first_y_km", "first_z_km"]].to_numpy()), axis=1)
+    assert chord.max() < 7.7 * DENSE_NS / 1e9                              # km: one step at LEO speed
+    assert (paths["t_ns"] < 30 * STEP_NS).sum() == samples["sat_id"].nunique()   # the first points, length 0
+    before = out["positions"][out["positions"]["t_ns"] < 30 * STEP_NS]
+    assert set(np.diff(np.sort(before["t_ns"].unique()))) == {STEP_NS}      # the samples alone, as markers
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_live_stream_has_the_formation_views(tmp_path):
+    """``--spawn`` with a [formation] section (the meta's ``formation_pairs``, as ``keepsim run`` gives it): the
+    first blueprint already has the formation views, and the pair's rows, made from the samples as they are
+    forwarded from the Parquet parts, arrive at a real Rerun gRPC server on 127.0.0.1."""
+    from sim.engine.fleet import ACTIVE, REENTERED
+    from sim.record.parquet import ParquetRecorder
+    from sim.record.rerun.recorder import _listening, find_viewer
+
+    samples, manoeuvres, events, *_ = make_tables(n_times=12)
+    samples["status"] = "active"
+    port, got = _free_port(), tmp_path / "arrived.rrd"
+    server = subprocess.Popen([find_viewer(), "--save", str(got), "--bind", "127.0.0.1", "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env={**os.environ, "RERUN_ANALYTICS": "0"})
+    try:
+        deadline = time.monotonic() + 20
+        while not _listening("127.0.0.1", port):
+            assert server.poll() is None and time.monotonic() < deadline, "the Rerun server did not start"
+            time.sleep(0.1)
+        tables = ParquetRecorder(tmp_path / "run")
+        live = RerunRecorder()
+        meta = {"epoch_utc": EPOCH, "name": "live pair",
+                "formation_pairs": [{"chief": "S000", "deputy": "S002", "limit_m": 150.0}]}
+        live.start(meta, spawn=True, rrd_path=tmp_path / "local.rrd", port=port)
+        for k, (t, chunk) in enumerate(samples.groupby("t_ns", sort=True)):
+            cols = {c: chunk[c].to_numpy() for c in chunk.columns if c not in ("t_ns", "status")}
+            cols["status"] = np.where(chunk["status"] == "active", ACTIVE, REENTERED)
+            tables.on_sample(int(t), cols)
+            if k % 5 == 4:
+                tables.flush()
+                live.flush_from(tables)
+        tables.flush()
+        live.flush_from(tables)
+        live.close()
+        time.sleep(0.5)
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+    out = read_rrd(got)
+    views = out["blueprint"]
+    first = set(views.loc[views["store"] == 0, "space_origin"])
+    assert {"formation/rtn", "formation/roe", "plots/formation"} <= first
+    rtn = out["formation_rtn"]
+    assert set(rtn["chief"]) == {"S000"} and set(rtn["deputy"]) == {"S002"}
+    assert (np.diff(np.sort(rtn["t_ns"].to_numpy())) <= int(DEFAULT_DENSE_STEP_S * 1e9)).all()   # dense
+    assert set(samples["t_ns"]) < set(rtn["t_ns"])
+    assert len(out["formation_de"]) == len(out["formation/rn_sep"]) == samples["t_ns"].nunique()
+    assert set(out["formation/rn_limit"]["rn_limit_m"]) == {150.0}
+    local = read_rrd(tmp_path / "local.rrd")                            # what arrived is what was recorded
+    pd.testing.assert_frame_equal(_sorted(local["formation_rtn"], "t_ns"), _sorted(rtn, "t_ns"))

@@ -1,4 +1,5 @@
-"""CCSDS navigation data messages, KVN or XML: CDM (conjunctions), OEM (ephemerides), OPM (states, manoeuvres).
+"""CCSDS navigation data messages, KVN or XML: CDM (conjunctions), OEM (ephemerides), OPM (states, manoeuvres),
+and the keywords of the OMM (mean elements, read through SGP4 by :mod:`sim.io.tle`).
 
 - CDM: CCSDS 508.0-B-1, *Conjunction Data Message* (2013). Header, relative metadata/data (TCA, miss,
   relative RTN state, Pc) and two object sections (metadata, OD data, state in km, km/s, RTN covariance
@@ -12,7 +13,9 @@ every reader takes both. SI inside (m, m/s, s, kg); km and km/s exist only in th
 read is checked against the unit the standard prescribes for its keyword. Epochs are ``numpy.datetime64[ns]`` UTC; only
 ``TIME_SYSTEM = UTC`` is accepted (other time scales would shift every epoch by tens of seconds).
 Keywords keepsim does not interpret are kept verbatim (``extra``/``metadata``/``data`` dicts) and written
-back. Malformed input raises :class:`CcsdsFormatError` (a ``ValueError``) as
+back. A keyword the standard does not define is an error in every message, as Orekit has it (one rule,
+``kvn.unknown_keyword``); ``strict=False`` of :func:`parse_cdm` (``keepsim pc --cdm --lenient``) and of
+:func:`check_omm` turns it into a warning. Malformed input raises :class:`CcsdsFormatError` (a ``ValueError``) as
 ``"<file>:<line>: <KEYWORD>: <what is wrong>"``.
 
 Example
@@ -30,10 +33,12 @@ from __future__ import annotations
 from sim.io.ccsds.cdm import Cdm, CdmObject, format_cdm, parse_cdm, read_cdm, write_cdm
 from sim.io.ccsds.kvn import CcsdsFormatError, format_ccsds_time, parse_ccsds_time
 from sim.io.ccsds.oem import Oem, OemCovariance, OemSegment, format_oem, parse_oem, read_oem, write_oem
+from sim.io.ccsds.omm import OMM_KEYWORDS, check_omm
 from sim.io.ccsds.opm import Opm, OpmManeuver, format_opm, opm_maneuvers_from_plan, parse_opm, read_opm, write_opm
 from sim.io.ccsds.xml import xml_message_type
 
 __all__ = [
+    "OMM_KEYWORDS",
     "CcsdsFormatError",
     "Cdm",
     "CdmObject",
@@ -42,6 +47,7 @@ __all__ = [
     "OemSegment",
     "Opm",
     "OpmManeuver",
+    "check_omm",
     "format_ccsds_time",
     "format_cdm",
     "format_oem",

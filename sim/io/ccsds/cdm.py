@@ -56,10 +56,8 @@ def _unknown(src, ln: Line, where: str, strict: bool, warnings: list) -> None:
     """Check a keyword not parsed into a field against :data:`_CDM_OTHER`."""
     if ln.key in _CDM_OTHER or ln.key.startswith("USER_DEFINED_"):
         return
-    msg = f"unknown CDM keyword in {where} (not in CCSDS 508.0-B-1/-B-2)"
-    if strict:
-        raise CcsdsFormatError(src, ln.no, ln.key, msg + "; --lenient reads it with a warning")
-    warnings.append(str(CcsdsFormatError(src, ln.no, ln.key, msg + "; kept verbatim")))
+    kvn.unknown_keyword(src, ln, f"unknown CDM keyword in {where} (not in CCSDS 508.0-B-1/-B-2)", strict, warnings,
+                        "--lenient")
 
 
 _HBR = re.compile(r"^HBR\s*=\s*([-+0-9.eE]+)\s*(?:\[\s*m\s*\])?\s*$", re.IGNORECASE)

@@ -22,6 +22,13 @@ from sim.io.text import ReadMessages, read_text
 __all__ = ["KM", "CcsdsFormatError", "format_ccsds_time", "parse_ccsds_time"]
 
 KM = 1000.0
+#: Header keywords of every orbit data message (OEM, OMM, OPM; CCSDS 502.0-B-2 and -B-3) after its
+#: ``CCSDS_<TYPE>_VERS``.
+ODM_HEADER = frozenset(("CLASSIFICATION", "CREATION_DATE", "ORIGINATOR", "MESSAGE_ID"))
+_AXES = ("X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT")
+#: Covariance keywords of an OMM or OPM: the frame and the lower triangle ``CX_X``, ``CY_X``, ... ``CZ_DOT_Z_DOT``.
+ODM_COVARIANCE = frozenset(("COV_REF_FRAME",)) | frozenset(f"C{row}_{col}" for i, row in enumerate(_AXES)
+                                                           for col in _AXES[:i + 1])
 #: State vector keywords and their units in the text (CDM object data, OPM state vector).
 STATE = (("X", "km"), ("Y", "km"), ("Z", "km"), ("X_DOT", "km/s"), ("Y_DOT", "km/s"), ("Z_DOT", "km/s"))
 
@@ -78,10 +85,11 @@ _KV = re.compile(r"^([A-Z0-9_]+)\s*=\s*(.*?)\s*(?:\[([^\]]*)\])?\s*$")
 BLOCK = {"META_START", "META_STOP", "COVARIANCE_START", "COVARIANCE_STOP"}
 
 
-def lex(text: str, src: str) -> list[Line]:
-    """The lines of a KVN message, or of an XML one (first character ``<``) through :mod:`sim.io.ccsds.xml`."""
+def lex(text: str, src: str, *, several: bool = False) -> list[Line]:
+    """The lines of a KVN message, or of an XML one (first character ``<``) through :mod:`sim.io.ccsds.xml`
+    (``several``: every message of an ``<ndm>`` document)."""
     if text.lstrip("\ufeff \t\r\n").startswith("<"):
-        return xml_lines(text, src)
+        return xml_lines(text, src, several=several)
     out = []
     for no, raw in enumerate(text.splitlines(), start=1):
         s = raw.strip()
@@ -153,6 +161,17 @@ def need(src, found: dict, keys, where: str, line: int):
     for k in keys:
         if k not in found:
             raise CcsdsFormatError(src, line, k, f"missing mandatory keyword in {where}")
+
+
+def unknown_keyword(src, ln: Line, message: str, strict: bool, warnings: list, lenient: str | None = None) -> None:
+    """The one rule of every CCSDS reader for a keyword its standard does not define (``message`` says which
+    message, section and standard): a :class:`CcsdsFormatError`, or with ``strict=False`` a
+    ``"file:line: KEYWORD: ..."`` line appended to ``warnings`` (not interpreted; a CDM keeps it verbatim). ``lenient``
+    names the command-line option that gives ``strict=False``, for the error to mention (None: there is none)."""
+    if strict:
+        raise CcsdsFormatError(src, ln.no, ln.key, message + (f"; {lenient} reads it with a warning" if lenient
+                                                               else ""))
+    warnings.append(str(CcsdsFormatError(src, ln.no, ln.key, message + "; not interpreted")))
 
 
 def check_utc(src, ln: Line):

@@ -2,6 +2,13 @@
 
 OEM segments: a META block + data lines ``epoch x y z vx vy vz [ax ay az]`` in km, km/s, km/s^2, and optional
 covariance blocks in km^2, km^2/s, km^2/s^2 (m^2... inside). Re-exported by :mod:`sim.io.ccsds`.
+
+The acceleration is optional on each data line (CCSDS 502.0-B-2 and -B-3, sec. 5.2.4): a segment may
+mix lines with and without it. Such a segment is read as Orekit's ``OemParser`` reads it: one line without
+acceleration makes the accelerations unavailable for the whole segment (Orekit's ``OemData.addData`` then
+interpolates positions and velocities only, ``CartesianDerivativesFilter.USE_PV``), so ``a_eci_mps2`` is None
+and the given accelerations are ignored; a segment with an acceleration on every line keeps them.
+A header or META keyword the standard does not define is an error naming its line.
 """
 
 from __future__ import annotations
@@ -65,6 +72,16 @@ class Oem:
 
 
 _OEM_META_REQ = ("OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME", "TIME_SYSTEM", "START_TIME", "STOP_TIME")
+#: Every keyword of an OEM META block (CCSDS 502.0-B-2 table 5-3, -B-3 table 5-3) besides COMMENT.
+_OEM_META = frozenset(_OEM_META_REQ + ("REF_FRAME_EPOCH", "USEABLE_START_TIME", "USEABLE_STOP_TIME", "INTERPOLATION",
+                                       "INTERPOLATION_DEGREE"))
+
+
+def _known(src, ln: Line, keywords: frozenset, where: str) -> None:
+    """An OEM keyword outside ``keywords`` is an error (:func:`sim.io.ccsds.kvn.unknown_keyword`; no reader of
+    OEMs has a lenient mode)."""
+    if ln.key not in keywords:
+        kvn.unknown_keyword(src, ln, f"unknown OEM keyword in {where} (not in CCSDS 502.0-B-2/-B-3)", True, [])
 
 
 def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemSegment:
@@ -76,6 +93,7 @@ def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemS
             continue
         if ln.key is None:
             raise CcsdsFormatError(src, ln.no, "", f"expected 'KEYWORD = value' in META block, got {ln.value!r}")
+        _known(src, ln, _OEM_META, "the META block")
         kv[ln.key] = ln
     kvn.need(src, kv, _OEM_META_REQ, "the META block", start_no)
     kvn.check_utc(src, kv["TIME_SYSTEM"])
@@ -109,8 +127,6 @@ def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemS
             vals.append([float(p) for p in parts[1:]])
         except ValueError as exc:
             raise CcsdsFormatError(src, ln.no, "", f"bad ephemeris line ({exc})") from None
-        if len(vals[-1]) != len(vals[0]):
-            raise CcsdsFormatError(src, ln.no, "", "mixed 6- and 9-component ephemeris lines")
         if not np.all(np.isfinite(vals[-1])):
             raise CcsdsFormatError(src, ln.no, "", "non-finite number in an ephemeris line")
         if len(times) > 1 and times[-1] <= times[-2]:
@@ -118,7 +134,7 @@ def _oem_segment(src, meta: list[Line], body: list[Line], start_no: int) -> OemS
         if not start <= times[-1] <= stop:
             raise CcsdsFormatError(src, ln.no, "", f"epoch {parts[0]} outside START_TIME..STOP_TIME")
     t = np.array(times, dtype="datetime64[ns]")
-    x = np.array(vals) * KM
+    x = np.array([v[:6] for v in vals] if len({len(v) for v in vals}) > 1 else vals) * KM
     deg = kv.get("INTERPOLATION_DEGREE")
     extra = {k: kvn.raw(v) for k, v in kv.items() if k not in _OEM_META_REQ + ("INTERPOLATION", "INTERPOLATION_DEGREE")}
     return OemSegment(kv["OBJECT_NAME"].value, kv["OBJECT_ID"].value, t[0], (t - t[0]).astype(np.int64),
@@ -169,6 +185,7 @@ def parse_oem(text: str, source: str = "<oem>") -> Oem:
         elif ln.key is None:
             raise CcsdsFormatError(source, ln.no, "", f"unexpected line before META_START: {ln.value!r}")
         else:
+            _known(source, ln, kvn.ODM_HEADER | {"CCSDS_OEM_VERS"}, "the header")
             head[ln.key] = ln
         k += 1
     kvn.need(source, head, ("CREATION_DATE", "ORIGINATOR"), "the header", lines[0].no)

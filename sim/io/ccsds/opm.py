@@ -1,8 +1,8 @@
 """CCSDS OPM in KVN: orbit parameter messages (CCSDS 502.0-B-2, 2009, sec. 3) to and from :class:`Opm` in SI.
 
 A state vector, spacecraft parameters and any number of MANEUVER blocks (``MAN_DV_1..3`` in km/s, m/s inside);
-:func:`opm_maneuvers_from_plan` turns a keepsim manoeuvre plan into OPM manoeuvres. Re-exported by
-:mod:`sim.io.ccsds`.
+:func:`opm_maneuvers_from_plan` turns a keepsim manoeuvre plan into OPM manoeuvres. A keyword the standard does
+not define is an error naming its line. Re-exported by :mod:`sim.io.ccsds`.
 """
 
 from __future__ import annotations
@@ -55,6 +55,8 @@ class Opm:
 _SC_UNITS = {"SOLAR_RAD_AREA": "m**2", "SOLAR_RAD_COEFF": None, "DRAG_AREA": "m**2", "DRAG_COEFF": None}
 _KEPLER = ("SEMI_MAJOR_AXIS", "ECCENTRICITY", "INCLINATION", "RA_OF_ASC_NODE", "ARG_OF_PERICENTER",
            "TRUE_ANOMALY", "MEAN_ANOMALY", "GM")
+#: The OPM keywords (CCSDS 502.0-B-2 tables 3-1..3-3, -B-3 table 3-3) kept verbatim in ``Opm.extra``.
+_OPM_OTHER = kvn.ODM_HEADER | kvn.ODM_COVARIANCE | frozenset(_KEPLER + ("REF_FRAME_EPOCH",))
 _MAN_KEYS = ("MAN_EPOCH_IGNITION", "MAN_DURATION", "MAN_DELTA_MASS", "MAN_REF_FRAME", "MAN_DV_1", "MAN_DV_2",
              "MAN_DV_3")
 
@@ -135,6 +137,8 @@ def parse_opm(text: str, source: str = "<opm>") -> Opm:
         elif k in _SC_UNITS:
             sc[k] = kvn.num(source, ln, _SC_UNITS[k])
         else:
+            if k not in _OPM_OTHER:  # no reader of OPMs has a lenient mode
+                kvn.unknown_keyword(source, ln, "unknown OPM keyword (not in CCSDS 502.0-B-2/-B-3)", True, [])
             extra[k] = kvn.raw(ln)
     close(0)
     comments.extend(pending)

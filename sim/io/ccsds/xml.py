@@ -137,14 +137,19 @@ def _walk(el: _Element, src: str, oem: bool, out: list[Line]) -> None:
             out.append(_leaf(c))
 
 
-def xml_lines(text: str, src: str) -> list[Line]:
-    """The KVN line stream (see module docstring) of one XML CDM, OEM, OPM or OMM."""
+def xml_lines(text: str, src: str, *, several: bool = False) -> list[Line]:
+    """The KVN line stream (see module docstring) of one XML CDM, OEM, OPM or OMM; ``several``: of every
+    message of an ``<ndm>`` document, one after the other (a catalogue of OMMs, as CelesTrak writes them)."""
     root = _tree(text, src)
-    if root.tag.lower() == "ndm":
-        kids = [c for c in root.children if c.tag.lower() in MESSAGE_TYPES]
-        if len(kids) != 1:
-            raise CcsdsFormatError(src, root.line, "ndm", "expected exactly one message in the <ndm> document")
-        root = kids[0]
+    if root.tag.lower() != "ndm":
+        return _message_lines(root, src)
+    kids = [c for c in root.children if c.tag.lower() in MESSAGE_TYPES]
+    if not kids or (len(kids) > 1 and not several):
+        raise CcsdsFormatError(src, root.line, "ndm", "expected exactly one message in the <ndm> document")
+    return [ln for kid in kids for ln in _message_lines(kid, src)]
+
+
+def _message_lines(root: _Element, src: str) -> list[Line]:
     kind = root.tag.lower()
     if kind not in MESSAGE_TYPES:
         raise CcsdsFormatError(src, root.line, root.tag, f"root element must be one of {', '.join(MESSAGE_TYPES)}")

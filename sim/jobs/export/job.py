@@ -295,8 +295,8 @@ def oem_segments(samples, manoeuvres, epoch, *, frame: str = "TEME", split: bool
     epoch = np.datetime64(epoch, "ns")
     burns = burn_impulses(manoeuvres) if split else {}
 
-    def propagate(x, dt_s):
-        return propagate_gravity(x, dt_s, zonals_max_degree, j2)
+    def propagate(x, dt_s, accel_rtn_mps2=None):
+        return propagate_gravity(x, dt_s, zonals_max_degree, j2, accel_rtn_mps2)
 
 
     # keepsim's TEME is that of the scenario epoch, held fixed: say so (CCSDS 502.0-B-2 REF_FRAME_EPOCH)

@@ -8,9 +8,14 @@ run's trajectory, or refuses:
 - **Segments cover the span.** One segment per coast arc; an arc ends *at* the next executed impulse with the
   pre-burn state there and the next arc starts at the burn with the post-burn state, so no reader
   interpolates across a velocity jump and no interval around a burn is left uncovered. States at a burn epoch
-  that the run did not sample are propagated from the nearer sample (point mass and the run's zonals, DOP853;
-  no drag, Sun or Moon: ~1 cm at 400 km from samples 300 s apart, see below), and the other side of the
-  burn is that state with the executed dv, so both agree exactly.
+  that the run did not sample are propagated from the nearer sample (point mass and the run's zonals, DOP853)
+  with the constant RTN acceleration that joins the two samples around the burn through its executed dv
+  (:func:`residual_acceleration_rtn`): the run's drag (and Sun, Moon, radiation pressure), measured on its own
+  states, so the export needs no atmosphere. The other side of the burn is that state with the executed dv,
+  so both agree exactly. Against the run's own trajectory (a 10 s run as truth; 400 km, 10 m^2 / 260 kg,
+  exponential atmosphere) the burn-epoch states are within 0.24 mm from samples 300 s apart (the default
+  step) and 1 um from samples 60 s apart; under gravity alone, as before, they were 73 mm and 1.1 mm off.
+  Two burns between the same two samples fall back to gravity alone.
 - **Enough nodes.** Every segment has at least two states (a short arc between close burns gets propagated
   nodes), so no reader fails with too few neighbours.
 - **Stated accuracy.** For each segment the number of nodes (2..8, degree 1..7) is the smallest whose Hermite
@@ -19,8 +24,9 @@ run's trajectory, or refuses:
   within ``tolerance_m / ESTIMATE_MARGIN``; when even 8 nodes cannot reach it the export is refused with the
   largest sample step that would. Checked against Orekit's interpolation of exported files
   (``tests/io/test_ccsds_roundtrip.py``, 400 km, drag, burns; run sampled at 60 s, exported at 300 s): worst
-  0.12 m for the default 1 m (0.045 m on coast arcs); for 1 cm, 7.6 mm, the states propagated without drag to
-  the burn epochs then dominating (coast arcs 0.5 mm): tolerances below ~1 cm are not met next to burns.
+  0.12 m for the default 1 m (0.045 m on coast arcs); for 1 cm, 5.4 mm next to burns (7.6 mm when the burn
+  states were propagated without drag; coast arcs 0.5 mm). A run sampled at 300 s, exported at the default
+  1 m, interpolates in Orekit to 45 mm of its 10 s twin (82 mm without the residual acceleration).
 
 Shapes: states ``(n, 6)`` in m and m/s, times int64 ns after the scenario epoch.
 """
@@ -38,8 +44,9 @@ from sim.io.imports import hermite_interpolate
 from sim.kernels.elements import cartesian_to_keplerian, keplerian_to_cartesian, mean_motion_radps
 from sim.kernels.frames import rtn_to_eci
 
-__all__ = ["DEFAULT_TOLERANCE_M", "ESTIMATE_MARGIN", "MAX_NODES", "accurate_arc", "arc_nodes", "burn_impulses",
-           "choose_nodes", "hermite_error_m", "max_step_s", "propagate_gravity", "thin_arc"]
+__all__ = ["DEFAULT_TOLERANCE_M", "ESTIMATE_MARGIN", "MAX_NODES", "MIN_FIT_GAP_S", "accurate_arc", "arc_nodes",
+           "burn_impulses", "choose_nodes", "hermite_error_m", "max_step_s", "propagate_gravity",
+           "residual_acceleration_rtn", "thin_arc"]
 
 #: Default interpolation tolerance of exported OEMs, m (position, between nodes).
 DEFAULT_TOLERANCE_M = 1.0
@@ -48,11 +55,18 @@ MAX_NODES = 8
 #: The estimate must be within tolerance / ESTIMATE_MARGIN: Orekit's error on real runs (J2, drag, burns at
 #: arbitrary times, uneven node spacing next to them) was found up to 2.8 times the Kepler estimate.
 ESTIMATE_MARGIN = 4.0
+#: Shortest gap between two samples over which the residual acceleration around a burn is fitted, s: over a
+#: shorter one the run's drag moves a state by < 0.1 mm (400 km, 10 m^2 / 260 kg), and the fit would only
+#: absorb the run's integration noise.
+MIN_FIT_GAP_S = 10.0
 
 
-def propagate_gravity(state: np.ndarray, dt_s: float, zonals_max_degree: int = 2, j2: bool = True) -> np.ndarray:
+def propagate_gravity(state: np.ndarray, dt_s: float, zonals_max_degree: int = 2, j2: bool = True,
+                      accel_rtn_mps2: np.ndarray | None = None) -> np.ndarray:
     """State (6,) after ``dt_s`` (either sign) under point mass + J2..J``zonals_max_degree`` (the run's
-    ``[force_model]``; ``j2=False``: point mass), DOP853 at rtol 1e-12. No drag, Sun or Moon."""
+    ``[force_model]``; ``j2=False``: point mass) plus ``accel_rtn_mps2`` (3,), m/s^2, constant in the moving RTN
+    frame (the rest of the run's forces, drag above all, fitted by :func:`residual_acceleration_rtn`; None:
+    none), DOP853 at rtol 1e-12."""
     from scipy.integrate import solve_ivp
 
     zonals = EarthModel().with_zonals(int(zonals_max_degree)).zonals if j2 else {}
@@ -60,9 +74,11 @@ def propagate_gravity(state: np.ndarray, dt_s: float, zonals_max_degree: int = 2
     s0 = np.asarray(state, dtype=float)
     if dt_s == 0:
         return s0.copy()
+    extra = None if accel_rtn_mps2 is None else np.asarray(accel_rtn_mps2, dtype=float)
 
     def rhs(_t, y):
-        return np.concatenate([y[3:], acceleration_eci_mps2(y[:3], EARTH_MU_M3PS2, EARTH_RE_M, jj, zonals)])
+        acc = acceleration_eci_mps2(y[:3], EARTH_MU_M3PS2, EARTH_RE_M, jj, zonals)
+        return np.concatenate([y[3:], acc if extra is None else acc + _dv_eci(y, extra)])
 
     sol = solve_ivp(rhs, (0.0, float(dt_s)), s0, method="DOP853", rtol=1e-12, atol=1e-9)
     return sol.y[:, -1]
@@ -128,19 +144,72 @@ def _dv_eci(pre: np.ndarray, dv_rtn: np.ndarray) -> np.ndarray:
     return np.asarray(rtn_to_eci(np.asarray(dv_rtn, dtype=float), pre), dtype=float)
 
 
+def _across_burn(x0: np.ndarray, tau1_s: float, tau2_s: float, dv_rtn: np.ndarray, accel_rtn: np.ndarray,
+                 propagate) -> np.ndarray:
+    """State (6,) ``tau1_s`` after ``x0``, through an impulse ``dv_rtn`` there, and ``tau2_s`` on."""
+    pre = propagate(x0, tau1_s, accel_rtn_mps2=accel_rtn)
+    post = pre.copy()
+    post[3:] += _dv_eci(pre, dv_rtn)
+    return propagate(post, tau2_s, accel_rtn_mps2=accel_rtn)
+
+
+def residual_acceleration_rtn(x0: np.ndarray, x1: np.ndarray, tau1_s: float, tau2_s: float, dv_rtn: np.ndarray,
+                              propagate=propagate_gravity) -> np.ndarray:
+    """The constant RTN acceleration (3,), m/s^2, that takes the run's sample ``x0`` through the impulse
+    ``dv_rtn`` (m/s, ``tau1_s`` later) onto the position of its next sample ``x1`` (``tau2_s`` after the burn).
+
+    What the export's gravity model leaves out (the run's drag, and its Sun, Moon and radiation pressure when
+    they are on) acts on the satellite over the gap between the two samples; over a gap much shorter than an
+    orbit it is close to a constant acceleration in the RTN frame (drag: mostly -T). Solved by Newton's method
+    on the end position (the map is linear in the acceleration to ~(n dt)^2; Jacobian by finite differences
+    of 1e-6 m/s^2, two iterations). ``propagate(state, dt_s, accel_rtn_mps2)`` as :func:`propagate_gravity`.
+    """
+    accel = np.zeros(3)
+    h = 1e-6
+    for _ in range(2):
+        end = _across_burn(x0, tau1_s, tau2_s, dv_rtn, accel, propagate)[:3]
+        jac = np.column_stack([(_across_burn(x0, tau1_s, tau2_s, dv_rtn, accel + h * e, propagate)[:3] - end) / h
+                               for e in np.eye(3)])
+        accel = accel - np.linalg.solve(jac, end - np.asarray(x1[:3], dtype=float))
+    return accel
+
+
+def _burn_states(t_ns: np.ndarray, state: np.ndarray, k: int, tb: int, dv: np.ndarray, alone: bool,
+                 propagate) -> tuple[np.ndarray, np.ndarray]:
+    """``(pre, post)`` states at a burn ``tb`` between samples ``k - 1`` and ``k``, propagated from the nearer
+    one with the residual acceleration fitted on both when ``alone`` (no other burn between them) and they are
+    at least :data:`MIN_FIT_GAP_S` apart; else under gravity alone."""
+    tau1, tau2 = (tb - t_ns[k - 1]) / 1e9, (t_ns[k] - tb) / 1e9
+    fit = alone and tau1 + tau2 >= MIN_FIT_GAP_S
+    accel = residual_acceleration_rtn(state[k - 1], state[k], tau1, tau2, dv, propagate) if fit else np.zeros(3)
+    if tau1 <= tau2:
+        pre = propagate(state[k - 1], tau1, accel_rtn_mps2=accel)
+        post = pre.copy()
+        post[3:] += _dv_eci(pre, dv)
+    else:
+        post = propagate(state[k], -tau2, accel_rtn_mps2=accel)
+        pre = post.copy()
+        pre[3:] -= _dv_eci(post, dv)
+    return pre, post
+
+
 def arc_nodes(t_ns: np.ndarray, state: np.ndarray, burns: list[tuple[int, np.ndarray]],
               propagate=propagate_gravity) -> list[tuple]:
     """Coast arcs of one satellite: ``[(t_ns (k,), state (k, 6)), ...]`` covering ``t_ns[0]..t_ns[-1]``.
 
     ``t_ns`` (n,) increasing sample times, ``state`` (n, 6) (the sample at a burn epoch is post-burn);
-    ``burns`` [(t_ns, dv_rtn (3,) m/s)] executed impulses in time order; ``propagate(state, dt_s)``. Burns
-    outside the sampled span are ignored. Each arc ends at a burn epoch with the pre-burn state and the next
-    starts there with the post-burn state: the sample at the burn when there is one, else the state propagated
-    from the nearer of the two neighbouring samples; the other side is that state with the executed dv removed
-    or added (same position, velocity jump = dv in the pre-burn RTN frame), so both sides agree exactly.
+    ``burns`` [(t_ns, dv_rtn (3,) m/s)] executed impulses in time order; ``propagate(state, dt_s,
+    accel_rtn_mps2)`` as :func:`propagate_gravity`. Burns outside the sampled span are ignored. Each arc ends at
+    a burn epoch with the pre-burn state and the next starts there with the post-burn state: the sample at the
+    burn when there is one, else the state propagated from the nearer of the two neighbouring samples under
+    gravity and the residual acceleration that joins both samples through the burn
+    (:func:`residual_acceleration_rtn`: the run's drag, measured on its own states); the other side is that
+    state with the executed dv removed or added (same position, velocity jump = dv in the pre-burn RTN frame),
+    so both sides agree exactly.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
     cuts = [(int(tb), np.asarray(dv, dtype=float)) for tb, dv in burns if t_ns[0] < tb <= t_ns[-1]]
+    times = np.array([tb for tb, _ in burns], dtype=np.int64)
     at_burn = {}  # burn time -> (pre, post)
     for tb, dv in cuts:
         k = int(np.searchsorted(t_ns, tb))
@@ -148,14 +217,9 @@ def arc_nodes(t_ns: np.ndarray, state: np.ndarray, burns: list[tuple[int, np.nda
             post = state[k]
             pre = post.copy()
             pre[3:] -= _dv_eci(post, dv)
-        elif tb - t_ns[k - 1] <= t_ns[k] - tb:
-            pre = propagate(state[k - 1], (tb - t_ns[k - 1]) / 1e9)
-            post = pre.copy()
-            post[3:] += _dv_eci(pre, dv)
         else:
-            post = propagate(state[k], (tb - t_ns[k]) / 1e9)
-            pre = post.copy()
-            pre[3:] -= _dv_eci(post, dv)
+            alone = int(((times > t_ns[k - 1]) & (times <= t_ns[k])).sum()) == 1
+            pre, post = _burn_states(t_ns, state, k, tb, dv, alone, propagate)
         at_burn[tb] = (pre, post)
     edges = [int(t_ns[0])] + [tb for tb, _ in cuts] + [int(t_ns[-1]) + 1]
     arcs = []

@@ -16,11 +16,14 @@ entity                                archetype     values and unit
 ====================================  ============  ============================================
 ``earth``                             Ellipsoids3D  ellipsoid ``(re, re, re (1 - f))``, km, static
 ``earth`` (temporal)                  Transform3D   rotation about +Z by GMST (inertial frame only)
-``fleet/<sat>/position``              Points3D      position every ``dense_step_s`` (60 s), km, from
-                                                    :mod:`sim.record.rerun.dense`; its plane's colour,
+``fleet/<sat>/position``              Points3D      the current-position marker: position every
+                                                    ``dense_step_s`` (240 s), km, from
+                                                    :mod:`sim.record.rerun.dense`, drawn latest-at
+                                                    (one point per satellite); its plane's colour,
                                                     grey while the status is not ``active``
-``fleet/<sat>/path``                  LineStrips3D  the segment from the previous dense position, km
-                                                    (the views draw the last orbit of them)
+``fleet/<sat>/path``                  LineStrips3D  the segment from the previous dense position, km,
+                                                    only if at most one step back (the views draw
+                                                    the last orbit of them)
 ``fleet/<sat>/burns``                 Points3D      a marker at each executed burn, km
 ``map/grid``, ``map/<sat>/position``, LineStrips2D, graticule; ground track: x = longitude,
 ``map/<sat>/path``                    Points2D      y = -latitude (deg), dense like the 3-D view
@@ -34,8 +37,9 @@ lower``                                             its box limits (``RecordingM
 ``log/manoeuvres``, ``log/events``    TextLog       one entry per burn / event; WARN for refused
                                                     burns and faults
 ``formation/rtn/<chief>/<deputy>/*``  Points3D,     ``position``: deputy in the chief RTN frame as
-                                      LineStrips3D  (R, T, N), m, dense (from the two dense tracks);
-                                                    ``trail``: segments; ``chief``: the origin, static
+                                      LineStrips3D  (R, T, N), m, dense (from the two dense tracks),
+                                                    drawn latest-at (the deputy now); ``trail``:
+                                                    segments; ``chief``: the origin, static
 ``formation/roe/<chief>/<deputy>/*``  Arrows2D,     ``de``, ``di``: the a de and a di vectors, m (y
                                       LineStrips2D  negated: up on screen); ``*_tips``: tip paths
 ``plots/formation/rn_sep/<c>/<d>``    Scalars       radial-normal separation, m; ``rn_limit``: limit
@@ -47,8 +51,12 @@ them as float32 in any unit, so their resolution is about 0.5 m at 7,000 km (rel
 The recording properties (``/__properties/keepsim``) hold the epoch, run name, Earth model and length
 unit, so that :func:`read_rrd` can turn times back into ``t_ns``.
 
-The 3-D and map views show a sliding time window of one orbit period: the path segments logged in it
-draw each satellite's last orbit, without repeating any point. The formation RTN trail is a line strip of
+The 3-D and map views show each satellite's marker at the time cursor and, through per-entity overrides, a
+sliding time window of one orbit period of its path segments and burns: the last orbit, without repeating
+any point. Size budget (:mod:`sim.record.rerun.dense`): 150 bytes per dense point, 54 kB per dense
+satellite-day at 240 s (measured 120 bytes, 43 kB); at most 200,000 dense points a recording, then only the
+end of the run is dense (the bundled demo, 24 satellites over a year: 54 MB, its last 23 days dense).
+The formation RTN trail is a line strip of
 the last ``formation_trail_samples`` dense points (2 by default: segments, drawn over one orbit too).
 The blueprint (:mod:`sim.record.rerun.blueprint`) depends on the use: fleet or formation.
 Planes are coloured by the samples' ``plane`` column when there is one, else by grouping satellites whose
@@ -58,13 +66,14 @@ orbit normals (RAAN, inclination) at first sight agree within ``PLANE_TOLERANCE_
 from __future__ import annotations
 
 from sim.record.rerun.colours import plane_rgba
-from sim.record.rerun.dense import BYTES_PER_POINT_BUDGET, dense_plan, dense_track
+from sim.record.rerun.dense import BYTES_PER_POINT_BUDGET, BYTES_PER_SAT_DAY_BUDGET, dense_plan, dense_track
 from sim.record.rerun.read import read_rrd
 from sim.record.rerun.recorder import RerunRecorder, check_bind, find_viewer, write_rrd
 from sim.record.rerun.schema import RecordingMeta
 
 __all__ = [
     "BYTES_PER_POINT_BUDGET",
+    "BYTES_PER_SAT_DAY_BUDGET",
     "RecordingMeta",
     "RerunRecorder",
     "check_bind",

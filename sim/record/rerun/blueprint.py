@@ -1,7 +1,8 @@
 """Rerun blueprint: the viewer's layout of views for a keepsim recording, one layout per use.
 
-``fleet`` (a constellation): the 3-D view (the Earth, each satellite's last orbit as a line in its plane's
-colour, burns as white markers) above the ground-track map; on the right, tabs of plots titled in words
+``fleet`` (a constellation): the 3-D view (the Earth, each satellite's current position as a marker and its
+last orbit as a line in its plane's colour, burns as white markers) above the ground-track map (the same
+markers and lines); on the right, tabs of plots titled in words
 with units: the chosen satellite's tracked deviations with their box limits, altitude, cumulative
 delta-v, the burns, any other tracked deviation, and the manoeuvre and event log.
 
@@ -10,6 +11,12 @@ and i-vectors as arrows in one 2-D view, and tabs with the radial-normal separat
 the burns, the formation errors and the log; the fleet views are in a second top-level tab.
 
 ``ground_track``: the map alone above the chosen satellite's deviation (for a screenshot or a small window).
+
+The spatial views show each entity's latest value at the time cursor (the markers: one point per satellite,
+the deputy's current point), except the entities overridden with a trail of one orbit period: the path
+segments and burn markers of every satellite (``sats``) and the RTN trail of every pair. Rerun takes no
+wildcards in override paths, so the blueprint names them one by one and is sent again when a satellite or
+pair first appears.
 
 Only views with data are made: a family of plots that the run does not have (the deadband policy tracks
 no along-track deviation) has no tab.
@@ -24,7 +31,7 @@ import rerun.blueprint as rrb
 
 from sim.record.rerun.schema import TIMELINE, dev_title, entity_part
 
-__all__ = ["LAYOUTS", "build_blueprint"]
+__all__ = ["LAYOUTS", "build_blueprint", "trail_entities"]
 
 LAYOUTS = ("auto", "fleet", "formation", "ground_track")
 _FAMILY_TITLES = {"altitude": "Altitude (km)", "along_track": "Along-track deviation (m)",
@@ -42,9 +49,21 @@ def _series(origin: str, name: str, legend: bool = False) -> rrb.TimeSeriesView:
                               plot_legend=rrb.PlotLegend(visible=legend, corner="LeftTop"))
 
 
-def _trail(seconds: float) -> rrb.VisibleTimeRange:
-    return rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(seconds)),
-                                end=rrb.TimeRangeBoundary.cursor_relative())
+def _trail(seconds: float) -> rrb.VisibleTimeRanges:
+    """The last ``seconds`` up to the time cursor (an entity override)."""
+    return rrb.VisibleTimeRanges(timeline=TIMELINE, end=rrb.TimeRangeBoundary.cursor_relative(),
+                                 start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(seconds)))
+
+
+def trail_entities(sats: Sequence[str],
+                   pairs: Sequence[tuple[str, str]] = ()) -> tuple[list[str], list[str], list[str]]:
+    """The entity paths drawn as a trail (the rest of a spatial view is latest-at): the 3-D view's path
+    segments and burns, the map's path segments, the RTN view's trails."""
+    parts = [entity_part(s) for s in sats]
+    fleet = [f"/fleet/{p}/{kind}" for p in parts for kind in ("path", "burns")]
+    ground = [f"/map/{p}/path" for p in parts]
+    rtn = [f"/formation/rtn/{entity_part(c)}/{entity_part(d)}/trail" for c, d in pairs]
+    return fleet, ground, rtn
 
 
 def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = False, *,
@@ -52,7 +71,7 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
                     focus: str | None = None, focus_devs: Sequence[str] = (), with_burns: bool = False,
                     trail_s: float = 5700.0, layout: str = "auto", earth_fixed: bool = False,
                     pairs: Sequence[tuple[str, str]] = (), roe_extent_m: float | None = None,
-                    boxed: Sequence[str] = ()) -> rrb.Blueprint:
+                    boxed: Sequence[str] = (), sats: Sequence[str] = ()) -> rrb.Blueprint:
     """The layout for a recording (module docstring).
 
     Parameters
@@ -68,6 +87,7 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
     pairs : the formation pairs (chief, deputy), for the separation view's title.
     roe_extent_m : the largest relative e- or i-vector, m: the e/i view is framed to it.
     boxed : the deviations (``summary.json`` box keys) that have box limits.
+    sats : the satellite ids: their path segments and burns are drawn over ``trail_s`` (module docstring).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout: expected one of {LAYOUTS}, got {layout!r}")
@@ -76,12 +96,15 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
     frame = "Earth-fixed" if earth_fixed else "inertial"
     eye = rrb.EyeControls3D(position=(9000.0, -13000.0, 7500.0), look_target=(0.0, 0.0, 0.0),
                             eye_up=(0.0, 0.0, 1.0))
+    trail = _trail(trail_s)
+    fleet_trails, ground_trails, rtn_trails = trail_entities(sats, pairs)
     fleet3d = rrb.Spatial3DView(origin="/", contents=["/earth/**", "/fleet/**"],
-                                name=f"Fleet, {frame} frame (km): the last orbit of each satellite, burns in white",
-                                time_ranges=_trail(trail_s), background=[8, 10, 20], eye_controls=eye,
-                                line_grid=rrb.LineGrid3D(visible=False))
+                                name=f"Fleet, {frame} frame (km): each satellite now and its last orbit, burns in "
+                                "white", overrides=dict.fromkeys(fleet_trails, trail), background=[8, 10, 20],
+                                eye_controls=eye, line_grid=rrb.LineGrid3D(visible=False))
     ground = rrb.Spatial2DView(origin="/map", name="Ground track: longitude (deg) against latitude (deg), "
-                               "the last orbit", time_ranges=_trail(trail_s), background=[8, 10, 20],
+                               "each satellite now and its last orbit", overrides=dict.fromkeys(ground_trails, trail),
+                               background=[8, 10, 20],
                                visual_bounds=rrb.VisualBounds2D(x_range=[-205.0, 185.0], y_range=[-95.0, 108.0]))
     keys = [c[4:] if c.startswith("dev_") else c for c in focus_devs]
     focus_tabs = [_series(f"plots/focus/{entity_part(k)}", f"{focus}: {dev_title(c)}"
@@ -105,7 +128,8 @@ def build_blueprint(dev_columns: Sequence[str] = (), with_formation: bool = Fals
         rtn_eye = rrb.EyeControls3D(position=(0.4 * extent, -2.0 * extent, 0.25 * extent), look_target=(0, 0, 0),
                                     eye_up=(1.0, 0.0, 0.0))
         rtn = rrb.Spatial3DView(origin="formation/rtn", name=f"Deputy in the chief's RTN frame (m), {names}: "
-                                "the last orbit", background=[8, 10, 20], time_ranges=_trail(trail_s),
+                                "now and the last orbit", background=[8, 10, 20],
+                                overrides=dict.fromkeys(rtn_trails, trail),
                                 eye_controls=rtn_eye, line_grid=rrb.LineGrid3D(visible=False))
         roe = rrb.Spatial2DView(origin="formation/roe", name="Relative e-vector a de (orange) and i-vector "
                                 "a di (cyan), m; their tips since the start", background=[8, 10, 20],

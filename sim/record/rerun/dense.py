@@ -1,7 +1,7 @@
 """Dense positions for the viewer between the table's samples (numpy kernels, no rerun import).
 
 The samples table is written every ``sample_step_s`` (an hour by default): straight chords between those
-points cut through the globe. The viewer gets positions every ``step_s`` (60 s by default) made from the
+points cut through the globe. The viewer gets positions every ``step_s`` (240 s by default) made from the
 osculating states at the two samples around each instant: each sample's state is turned into Keplerian
 elements, moved with Keplerian motion plus the first-order J2 secular rates
 (:func:`sim.kernels.secular.j2_secular_rates_radps`), forward from the sample before and backward from the
@@ -16,10 +16,16 @@ samples. That is the viewer's need (a 3-D globe, a ground-track map), not a subs
 The measurement: run ``walker_24_550.toml`` with ``sample_step_s = 60`` for 0.003 years, keep every 60th
 sample, rebuild the rest with :func:`dense_track` and compare.
 
-Size budget: ``86400 / step_s`` points per satellite-day (1,440 at 60 s), each a position point and a path
-segment (:data:`BYTES_PER_POINT_BUDGET`); :func:`dense_step_s` coarsens the step, in whole multiples of
-``step_s`` up to :data:`MAX_DENSE_STEP_S`, then makes only the end of the run dense, so that a whole
-recording stays within :data:`MAX_DENSE_POINTS` points (:func:`dense_plan`).
+Step and size budget: the step (:data:`DEFAULT_DENSE_STEP_S`, 240 s) is the coarsest whole minute at which
+the chord between two dense points stays within 1 % of the orbit radius from the arc for every orbit above
+220 km (sagitta ``1 - cos(pi step / period)``, :func:`chord_sagitta`: 0.86 % at 550 km, 0.22 % at 120 s,
+1.3 % at 300 s). A dense satellite-day is 360 points, each a 3-D marker and path segment and a
+ground-track marker and segment with their times (:data:`BYTES_PER_POINT_BUDGET`, 150 bytes; the plots ride
+along): :data:`BYTES_PER_SAT_DAY_BUDGET`, 54 kB per satellite-day. :func:`dense_plan` coarsens a finer step
+in whole multiples up to :data:`MAX_DENSE_STEP_S`, then makes only the end of the run dense, so that a whole
+recording stays within :data:`MAX_DENSE_POINTS` points (about 25 MB); before that span the viewer gets the
+samples only, as markers without path segments (a segment is drawn only between points at most one
+dense step apart: no chord cuts through the globe).
 """
 
 from __future__ import annotations
@@ -30,19 +36,27 @@ from sim.core.constants import DEFAULT_EARTH, EarthModel
 from sim.kernels.elements import cartesian_to_keplerian, keplerian_to_cartesian
 from sim.kernels.secular import j2_secular_rates_radps
 
-__all__ = ["BYTES_PER_POINT_BUDGET", "DEFAULT_DENSE_STEP_S", "MAX_DENSE_POINTS", "MAX_DENSE_STEP_S", "dense_plan",
-           "dense_track", "lon_lat_deg"]
+__all__ = ["BYTES_PER_POINT_BUDGET", "BYTES_PER_SAT_DAY_BUDGET", "DEFAULT_DENSE_STEP_S", "MAX_DENSE_POINTS",
+           "MAX_DENSE_STEP_S", "chord_sagitta", "dense_plan", "dense_track", "lon_lat_deg"]
 
-#: Spacing of the viewer's positions, s.
-DEFAULT_DENSE_STEP_S = 60.0
-#: Dense points of a whole recording (all satellites; at most about 75 MB of .rrd).
-MAX_DENSE_POINTS = 500_000
+#: Spacing of the viewer's positions, s (module docstring: the chord's sagitta stays within 1 %).
+DEFAULT_DENSE_STEP_S = 240.0
+#: Dense points of a whole recording (all satellites; about 25 MB of .rrd, 120 bytes a point measured).
+MAX_DENSE_POINTS = 200_000
 #: The coarsest dense step, s: beyond it only the end of the run is dense (see :func:`dense_plan`).
-MAX_DENSE_STEP_S = 300.0
-#: Stated budget of the .rrd per dense point and satellite (3-D position and path segment, ground-track
-#: point and segment, their times; the plots ride along): 150 bytes, i.e. 216 kB per satellite-day at 60 s;
-#: measured by ``tests/record/test_rerun.py::test_dense_size_budget`` (142 bytes on 24 satellites over a day).
+MAX_DENSE_STEP_S = DEFAULT_DENSE_STEP_S
+#: Stated budget of the .rrd per dense point and satellite (3-D marker and path segment, ground-track
+#: marker and segment, their times; the plots ride along), bytes; measured by
+#: ``tests/record/test_rerun.py::test_dense_size_budget`` on 24 satellites over a day.
 BYTES_PER_POINT_BUDGET = 150
+#: Stated budget of the .rrd per dense satellite-day at :data:`DEFAULT_DENSE_STEP_S`, bytes (54 kB).
+BYTES_PER_SAT_DAY_BUDGET = BYTES_PER_POINT_BUDGET * 86400 // int(DEFAULT_DENSE_STEP_S)
+
+
+def chord_sagitta(step_s: float, period_s: float) -> float:
+    """Largest distance of the chord between two points ``step_s`` apart on a circular orbit of period
+    ``period_s`` from its arc, as a fraction of the radius: ``1 - cos(pi step / period)``."""
+    return float(1.0 - np.cos(np.pi * float(step_s) / float(period_s)))
 
 
 def dense_plan(n_sats: int, duration_s: float, step_s: float = DEFAULT_DENSE_STEP_S,

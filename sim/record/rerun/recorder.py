@@ -27,6 +27,7 @@ from sim.core.constants import DEFAULT_EARTH
 from sim.core.errors import KeepsimError
 from sim.core.time import gmst_rad, parse_epoch_utc
 from sim.kernels.frames import relative_rtn
+from sim.record.formation import formation_table
 from sim.record.rerun.blueprint import build_blueprint, series_style
 from sim.record.rerun.colours import (
     DE_RGBA,
@@ -161,8 +162,8 @@ _VEC2 = pa.list_(pa.field("item", pa.float32(), nullable=False), 2)
 _STRIP2 = pa.list_(pa.field("item", _VEC2, nullable=False))
 #: Colour of the burn markers in the 3-D view and the burn plot.
 BURN_RGBA = 0xFFFFFFFF
-#: Screen sizes of the dense points and path lines (ui points): the last orbit's points read as beads.
-POINT_UI, LINE_UI = 1.5, 1.0
+#: Screen sizes of the current-position markers (3-D, map) and the path lines, ui points.
+MARKER_UI, MAP_MARKER_UI, LINE_UI = 5.0, 4.0, 1.0
 #: Points of the e/i-vector tip paths (the history is thinned to this many).
 TIP_POINTS = 200
 #: Dense points kept per satellite to place burn markers that arrive after their samples.
@@ -215,6 +216,9 @@ class RerunRecorder:
     dense_step_s : spacing of the viewer's positions between samples, s (None: the meta's
         ``dense_step_s``); see :mod:`sim.record.rerun.dense`.
     layout : the blueprint's layout (:data:`sim.record.rerun.blueprint.LAYOUTS`).
+    formation_from_samples : make the rows of the meta's ``formation_pairs`` from the samples at each flush
+        (what the live recorder of ``--spawn`` needs; :func:`write_rrd` sends the run's formation table
+        instead), with the deputy's RTN position from the two dense tracks.
 
     Examples
     --------
@@ -231,7 +235,7 @@ class RerunRecorder:
 
     def __init__(self, *, formation_trail_samples: int = DEFAULT_FORMATION_TRAIL_SAMPLES,
                  batch_rows: int = DEFAULT_BATCH_ROWS, dense_step_s: float | None = None,
-                 layout: str = "auto") -> None:
+                 layout: str = "auto", formation_from_samples: bool = True) -> None:
         n = formation_trail_samples
         if int(n) != n or not (n == 0 or n >= 2):
             raise ValueError(f"formation_trail_samples: must be 0 (no trail) or an integer >= 2 samples, got {n}")
@@ -243,6 +247,7 @@ class RerunRecorder:
         self.batch_rows = int(batch_rows)
         self.dense_step_s = dense_step_s
         self.layout = layout
+        self.formation_from_samples = bool(formation_from_samples)
         #: no dense points before this time (ns; None: everywhere); :func:`write_rrd` sets it from its budget
         self.dense_from_ns: int | None = None
         self._rec: rr.RecordingStream | None = None
@@ -263,6 +268,7 @@ class RerunRecorder:
         self._with_burns = False
         self._with_formation = False
         self._pairs: list[tuple[str, str]] = []
+        self._sats: list[str] = []
         self._trail_s = 5700.0
         self._roe_extent_m: float | None = None
         self._parts_sent: dict[str, int] = {}
@@ -275,8 +281,8 @@ class RerunRecorder:
         executable ``viewer`` listening on ``bind:port``, or the one already listening there), a file
         (``rrd_path``), or both.
 
-        ``dev_columns`` and ``with_formation`` put those views in the first blueprint; otherwise the
-        blueprint is sent again when such data first arrive.
+        ``dev_columns`` and ``with_formation`` (or the meta's ``formation_pairs``) put those views in the first
+        blueprint; otherwise the blueprint is sent again when such data first arrive.
         """
         if self._rec is not None:
             raise ValueError("start: this recorder is already started; use a new RerunRecorder per run")
@@ -285,7 +291,8 @@ class RerunRecorder:
         m = self.meta = RecordingMeta.coerce(meta)
         self._epoch = parse_epoch_utc(m.epoch_utc)
         self._dev_columns = list(dict.fromkeys([*self._dev_columns, *dev_columns]))
-        self._with_formation = bool(with_formation)
+        self._with_formation = bool(with_formation or m.formation_pairs)
+        self._pairs += [(c, d) for c, d, _ in m.formation_pairs if (c, d) not in self._pairs]
         self._step_ns = int(round((self.dense_step_s or m.dense_step_s) * 1e9))
         self._focus = self._focus or m.focus_sat
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
@@ -372,7 +379,7 @@ class RerunRecorder:
                                focus=self._focus, focus_devs=self._focus_devs, with_burns=self._with_burns,
                                trail_s=self._trail_s, layout=self.layout, earth_fixed=self.meta.earth_fixed,
                                pairs=self._pairs, roe_extent_m=self._roe_extent_m,
-                               boxed=tuple(self.meta.boxes or ()))
+                               boxed=tuple(self.meta.boxes or ()), sats=self._sats)
 
     def _resend_blueprint(self) -> None:
         self._rec.send_blueprint(self._blueprint(), make_active=True, make_default=True)
@@ -414,13 +421,28 @@ class RerunRecorder:
             self._resend_blueprint()
         values += [(f"dev/{entity_part(c[4:])}", df[c].to_numpy(float)[order]) for c in devs]
         self._colour_new(order[bounds[:-1]], df, sats)
+        tracks = {}
         for sid, a, b in zip(sats, bounds[:-1], bounds[1:], strict=True):
             part, rgba, t = entity_part(sid), self._colour[sid], t_ns[a:b]
-            self._send_track(sid, part, rgba, t, states[a:b], active[a:b])
+            tracks[sid] = self._send_track(sid, part, rgba, t, states[a:b], active[a:b])
             for fam, v in values:
                 self._scalar(f"plots/{fam}/{part}", t, v[a:b], rgba, sid)
             if sid == self._focus:
                 self._send_focus(df, order[a:b], t)
+        if self.formation_from_samples and self.meta.formation_pairs:
+            self._send_pairs(df, tracks)
+
+    def _send_pairs(self, df: pd.DataFrame, tracks: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+        """The formation rows of the meta's pairs from a flush of samples (:func:`sim.record.formation.
+        formation_table`, the default Earth's ``mu``), the RTN position from the two dense tracks."""
+        for chief, deputy, limit_m in self.meta.formation_pairs:
+            if chief not in tracks or deputy not in tracks:
+                continue
+            table = formation_table(df, [(chief, deputy)], limit_m=limit_m)
+            if not len(table):
+                continue
+            rtn = _rtn_of_tracks(chief, deputy, tracks[chief], tracks[deputy])
+            self.on_formation(table, dense_rtn=rtn)
 
     def _announce(self, df: pd.DataFrame, order: np.ndarray, bounds: np.ndarray, sats: np.ndarray) -> bool:
         """Note the plot families, deviation columns and focus deviations that ``df`` brings; True if the
@@ -440,15 +462,21 @@ class RerunRecorder:
             focus_devs = []
         states = df[["x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps"]].to_numpy(float)[order]
         self._trail_s = _orbit_period_s(states[np.isfinite(states).all(axis=1)][:1])
+        new_sats = [str(s) for s in sats if str(s) not in set(self._sats)]
         self._families += fams
         self._dev_columns += new_devs
         self._focus_devs += focus_devs
-        return bool(fams or new_devs or focus_devs)
+        self._sats += new_sats
+        return bool(fams or new_devs or focus_devs or new_sats)
 
     def _send_track(self, sid: str, part: str, rgba: int, t: np.ndarray, states: np.ndarray,
-                    active: np.ndarray) -> None:
+                    active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The dense positions of one satellite (continuing from its last sample of the previous flush):
-        3-D points and path segments, the ground-track points and segments, and the Earth's rotation."""
+        3-D markers and path segments, the ground-track markers and segments, and the Earth's rotation;
+        returns the dense times and states sent (ns, m and m/s).
+
+        A path segment is sent only where its two points are at most one dense step apart: before the dense
+        span (:func:`write_rrd`'s budget) and around gaps the samples are markers alone, no chords."""
         last = self._last.get(sid)
         if last is not None:
             t, states, active = (np.concatenate([[last[0]], t]), np.concatenate([last[1][None], states]),
@@ -460,7 +488,7 @@ class RerunRecorder:
         ok = np.isfinite(s_d[:, :3]).all(axis=1)
         t_d, s_d, k = t_d[ok], s_d[ok], k[ok]
         if not len(t_d):
-            return
+            return t_d, s_d
         old = self._recent.get(sid)
         if old is not None:                              # keep the last RECENT_POINTS for the burn markers
             self._recent[sid] = (np.concatenate([old[0], t_d])[-RECENT_POINTS:],
@@ -475,10 +503,16 @@ class RerunRecorder:
         else:
             self._send_earth(t_d, theta)
         colour = self._colour_columns(sid, part, rgba, active[k])
+        t_prev = np.concatenate([[self._tails.get(f"t\0{sid}", t_d[0])], t_d[:-1]])
+        self._tails[f"t\0{sid}"] = t_d[-1]
+        near = t_d - t_prev <= self._step_ns                 # segments only between neighbouring dense points
+        near_colour = {"colors": colour["colors"][near]}
         self._send(f"fleet/{part}/position", t_d, rr.Points3D.columns(positions=p_km, **colour))
         seg = _windows(self._tails.get(f"3d\0{sid}", np.empty((0, 3))), p_km, 2)
         self._tails[f"3d\0{sid}"] = seg[-1, 1:].copy()
-        self._send(f"fleet/{part}/path", t_d, rr.LineStrips3D.columns(strips=_strips(seg), **colour))
+        if near.any():
+            self._send(f"fleet/{part}/path", t_d[near], rr.LineStrips3D.columns(strips=_strips(seg[near]),
+                                                                                **near_colour))
         lon, lat = lon_lat_deg(s_d[:, :3], theta)
         xy = np.stack([lon, -lat], axis=1)                  # the 2-D view's y axis points down: north is up
         self._send(f"map/{part}/position", t_d, rr.Points2D.columns(positions=xy, **colour))
@@ -486,23 +520,25 @@ class RerunRecorder:
         self._tails[f"map\0{sid}"] = seg2[-1, 1:].copy()
         wrap = np.abs(seg2[:, 1, 0] - seg2[:, 0, 0]) > 180.0      # across the date line: no segment
         seg2[wrap, 0] = seg2[wrap, 1]
-        self._send(f"map/{part}/path", t_d, rr.LineStrips2D.columns(strips=_strips(seg2), **colour))
+        if near.any():
+            self._send(f"map/{part}/path", t_d[near], rr.LineStrips2D.columns(strips=_strips(seg2[near]),
+                                                                               **near_colour))
+        return t_d, s_d
 
     def _colour_columns(self, sid: str, part: str, rgba: int, active: np.ndarray) -> dict:
         """The per-point colour column of a satellite's four entities (its plane colour; grey while not
-        active); its point and line sizes once, static. (A range view does not carry a colour logged at an
+        active); their marker and line sizes once, static. (A range view does not carry a colour logged at an
         earlier time forward, and a static colour would hide the grey: so one colour per point.)"""
         if sid not in self._series:
             self._series.add(sid)
-            point, line = rr.Radius.ui_points(POINT_UI), rr.Radius.ui_points(LINE_UI)
-            for path, arch, radius in self._track_entities(part, point, line):
-                self._rec.log(path, arch.from_fields(radii=radius), static=True)
+            for path, arch, ui in self._track_entities(part):
+                self._rec.log(path, arch.from_fields(radii=rr.Radius.ui_points(ui)), static=True)
         return {"colors": np.where(active, rgba, INACTIVE_RGBA).astype(np.uint32)}
 
     @staticmethod
-    def _track_entities(part: str, point, line):
-        return ((f"fleet/{part}/position", rr.Points3D, point), (f"fleet/{part}/path", rr.LineStrips3D, line),
-                (f"map/{part}/position", rr.Points2D, point), (f"map/{part}/path", rr.LineStrips2D, line))
+    def _track_entities(part: str):
+        return ((f"fleet/{part}/position", rr.Points3D, MARKER_UI), (f"fleet/{part}/path", rr.LineStrips3D, LINE_UI),
+                (f"map/{part}/position", rr.Points2D, MAP_MARKER_UI), (f"map/{part}/path", rr.LineStrips2D, LINE_UI))
 
     def _send_earth(self, t_d: np.ndarray, theta: np.ndarray) -> None:
         """The Earth's rotation about +Z (GMST) at the dense times not sent yet."""
@@ -695,6 +731,11 @@ class RerunRecorder:
                 if len(d):
                     t_p = d["t_ns"].to_numpy(np.int64)
                     p_rtn = d[["r_rtn_r_m", "r_rtn_t_m", "r_rtn_n_m"]].to_numpy(float)
+            if f"formation/rtn/{pair}/position" not in self._series:        # the deputy now: a marker
+                self._series.add(f"formation/rtn/{pair}/position")
+                self._rec.log(f"formation/rtn/{pair}/position",
+                              rr.Points3D.from_fields(radii=rr.Radius.ui_points(MARKER_UI), labels=[deputy]),
+                              static=True)
             self._send(f"formation/rtn/{pair}/position", t_p,
                        rr.Points3D.columns(positions=p_rtn, colors=np.full(len(t_p), DI_RGBA, np.uint32)))
             if self.formation_trail_samples:
@@ -763,7 +804,8 @@ def write_rrd(path: str | Path, samples: pd.DataFrame, manoeuvres: pd.DataFrame,
         dense_step_s, dense_span_s = dense_plan(samples["sat_id"].nunique(), span_s, m.dense_step_s)
         if dense_span_s < span_s:
             dense_from_ns = t_end - int(dense_span_s * 1e9)
-    rec = RerunRecorder(batch_rows=max(len(samples), 1), dense_step_s=dense_step_s, layout=layout)
+    rec = RerunRecorder(batch_rows=max(len(samples), 1), dense_step_s=dense_step_s, layout=layout,
+                        formation_from_samples=formation is None)
     rec.dense_from_ns = dense_from_ns
     # everything known up front goes into the first blueprint (no blueprint sent twice)
     rec._focus = m.focus_sat
@@ -790,10 +832,25 @@ def write_rrd(path: str | Path, samples: pd.DataFrame, manoeuvres: pd.DataFrame,
 
 
 
+def _rtn_of_tracks(chief: str, deputy: str, chief_track: tuple[np.ndarray, np.ndarray],
+                   deputy_track: tuple[np.ndarray, np.ndarray]) -> pd.DataFrame | None:
+    """The deputy's RTN position (``t_ns, chief, deputy, r_rtn_*_m``) at the dense times ``(t_ns (m,),
+    state (m, 6))`` that the two tracks share (their errors are nearly common: the difference is good to
+    metres); None when they share none."""
+    (t_c, s_c), (t_d, s_d) = chief_track, deputy_track
+    t, i_c, i_d = np.intersect1d(t_c, t_d, assume_unique=True, return_indices=True)
+    good = np.isfinite(s_c[i_c]).all(axis=1) & np.isfinite(s_d[i_d]).all(axis=1)
+    if not good.any():
+        return None
+    rel = relative_rtn(s_c[i_c[good]], s_d[i_d[good]])
+    return pd.DataFrame({"t_ns": t[good].astype(np.int64), "chief": chief, "deputy": deputy,
+                         "r_rtn_r_m": rel[:, 0], "r_rtn_t_m": rel[:, 1], "r_rtn_n_m": rel[:, 2]})
+
+
 def _dense_rtn(samples: pd.DataFrame, formation: pd.DataFrame, step_ns: int,
                dense_from_ns: int | None) -> pd.DataFrame | None:
     """The deputy's RTN position (``t_ns, chief, deputy, r_rtn_*_m``) at the dense times of both satellites
-    of each pair (their tracks' errors are nearly common: the difference is good to metres)."""
+    of each pair (:func:`_rtn_of_tracks`)."""
 
     cols = ["x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps"]
     out = []
@@ -806,11 +863,8 @@ def _dense_rtn(samples: pd.DataFrame, formation: pd.DataFrame, step_ns: int,
                 return None
             t_d, s_d, _ = dense_track(g["t_ns"].to_numpy(np.int64), g[cols].to_numpy(float), step_ns,
                                       dense_from_ns=dense_from_ns)
-            tracks.append(pd.DataFrame(s_d, index=t_d, columns=[f"{sid}{k}" for k in range(6)]))
-        both = pd.concat(tracks, axis=1, join="inner").dropna()
-        if both.empty:
-            continue
-        rel = relative_rtn(both.iloc[:, :6].to_numpy(), both.iloc[:, 6:].to_numpy())
-        out.append(pd.DataFrame({"t_ns": both.index.to_numpy(np.int64), "chief": chief, "deputy": deputy,
-                                 "r_rtn_r_m": rel[:, 0], "r_rtn_t_m": rel[:, 1], "r_rtn_n_m": rel[:, 2]}))
+            tracks.append((t_d, s_d))
+        rtn = _rtn_of_tracks(chief, deputy, *tracks)
+        if rtn is not None:
+            out.append(rtn)
     return pd.concat(out, ignore_index=True) if out else None

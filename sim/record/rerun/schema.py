@@ -17,6 +17,7 @@ import rerun as rr
 
 from sim.core.constants import EARTH_FLATTENING, EARTH_RE_M
 from sim.core.time import parse_epoch_utc
+from sim.record.rerun.dense import DEFAULT_DENSE_STEP_S
 
 __all__ = ["APPLICATION_ID", "DEFAULT_BATCH_ROWS", "DEFAULT_FORMATION_TRAIL_SAMPLES", "DEV_TITLES",
            "EVENT_COLUMNS", "FAULT_WORDS", "FORMATION_COLUMNS", "MANOEUVRE_COLUMNS", "M_PER_KM",
@@ -90,6 +91,9 @@ class RecordingMeta:
     earth_fixed : draw the 3-D view in the Earth-fixed frame (the Earth still, the orbits turning) instead
         of the inertial frame (the Earth turning).
     dense_step_s : spacing of the viewer's positions between samples, s (:mod:`sim.record.rerun.dense`).
+    formation_pairs : the scenario's formation pairs ``(chief, deputy, limit_m or None)`` (mappings with
+        those keys are accepted): the formation views are in the first blueprint, and a recorder that is
+        given no formation table (the live one of ``--spawn``) makes the pairs' rows from its samples.
     """
 
     epoch_utc: str
@@ -100,10 +104,12 @@ class RecordingMeta:
     boxes: Mapping[str, float] | None = None
     focus_sat: str | None = None
     earth_fixed: bool = False
-    dense_step_s: float = 60.0
+    dense_step_s: float = DEFAULT_DENSE_STEP_S
+    formation_pairs: tuple = ()
 
     def __post_init__(self) -> None:
         parse_epoch_utc(self.epoch_utc)
+        object.__setattr__(self, "formation_pairs", tuple(_pair(p) for p in self.formation_pairs))
         if not (np.isfinite(self.re_m) and self.re_m > 0):
             raise ValueError(f"re_m: must be a finite radius > 0 m, got {self.re_m}")
         if not 0.0 <= self.flattening < 0.1:
@@ -124,11 +130,23 @@ class RecordingMeta:
         if not isinstance(meta, Mapping) or "epoch_utc" not in meta:
             raise ValueError(f"meta: expected a RecordingMeta or a mapping with 'epoch_utc', got {meta!r}")
         keys = ("epoch_utc", "run_name", "re_m", "flattening", "rn_limit_m", "boxes", "focus_sat", "earth_fixed",
-                "dense_step_s")
+                "dense_step_s", "formation_pairs")
         fields = {k: meta[k] for k in keys if meta.get(k) is not None}
         if "run_name" not in fields and meta.get("name") is not None:       # the scenario's name
             fields["run_name"] = str(meta["name"])
         return cls(**fields)
+
+
+def _pair(pair) -> tuple[str, str, float | None]:
+    """``(chief, deputy, limit_m)`` from such a tuple or a mapping (``pairs_from_scenario``'s rows)."""
+    if isinstance(pair, Mapping):
+        pair = (pair.get("chief"), pair.get("deputy"), pair.get("limit_m"))
+    if len(pair) != 3 or not all(isinstance(x, str) and x for x in pair[:2]):
+        raise ValueError(f"formation_pairs: expected (chief, deputy, limit_m) with satellite ids, got {pair!r}")
+    limit = None if pair[2] is None else float(pair[2])
+    if limit is not None and not (np.isfinite(limit) and limit > 0):
+        raise ValueError(f"formation_pairs: limit_m must be > 0 m or None, got {pair[2]!r}")
+    return pair[0], pair[1], limit
 
 
 def require(df: pd.DataFrame, columns: Sequence[str], table: str) -> None:
