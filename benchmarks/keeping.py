@@ -5,6 +5,7 @@
     python benchmarks/keeping.py --years 1 --policies absolute
     python benchmarks/keeping.py --shell24 --years 2   # the 24-satellite comparison (both common modes)
     python benchmarks/keeping.py --horizons 0.5,1,2,5  # the 24-satellite budgets cut at several horizons
+    python benchmarks/keeping.py --mega --years 0.1    # the 10,008-satellite, six-shell constellation
 
 Each policy runs as its own process (the two together use the machine's two cores); the wall time of
 each run and of the pair are printed, with the dv budgets. The 1,584-satellite runs use the
@@ -29,11 +30,46 @@ sys.path.insert(0, str(ROOT))
 
 def _one(args):
     scenario, out, years, policy = args
+    import resource
+
     from sim.jobs.run import run
 
     t0 = time.perf_counter()
     summary = run(scenario, out, years=years, policy=policy, progress=False)
+    summary["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
     return policy, time.perf_counter() - t0, summary
+
+
+def _per_shell(summary: dict) -> dict[str, tuple[int, float, float]]:
+    """Satellites, raw and corrected dv per satellite per year of each shell (the id prefix before the first '-')."""
+    years = summary["duration_days"] * 86400.0 / (365.25 * 86400.0)
+    shells: dict[str, list] = {}
+    for sat in summary["satellites"]:
+        shells.setdefault(sat["id"].split("-")[0], []).append(sat)
+    return {name: (len(sats), sum(s["dv_total_mps"] for s in sats) / len(sats) / years,
+                   sum(s.get("dv_corrected_mps", s["dv_total_mps"]) for s in sats) / len(sats) / years)
+            for name, sats in shells.items()}
+
+
+def mega(years: float, policies: list[str]) -> None:
+    """The 10,008-satellite constellation (``mega_10008.toml``, mean path), each policy in its own process."""
+    scenario = ROOT / "constellations" / "scenarios" / "mega_10008.toml"
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = [(str(scenario), str(Path(tmp) / p), years, p) for p in policies]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=min(2, len(jobs))) as pool:
+            results = list(pool.map(_one, jobs))
+        total = time.perf_counter() - t0
+    print(f"== 10,008 satellites in six shells x {years:g} years, mean-element propagation ==")
+    for policy, wall, s in results:
+        t = s["totals"]
+        print(f"{policy:<10} wall {wall:8.1f} s   peak memory {s['peak_rss_gib']:.2f} GiB   "
+              f"dv/sat/yr {t['dv_per_sat_per_year_mps']:.3f} raw, "
+              f"{t.get('dv_corrected_per_sat_per_year_mps', float('nan')):.3f} corrected   "
+              f"manoeuvres {t['n_manoeuvres']}   reentered {t.get('n_reentered', 0)}")
+        for name, (n, raw, corrected) in _per_shell(s).items():
+            print(f"    shell {name:<6} {n:5d} sats   dv/sat/yr {raw:.3f} raw, {corrected:.3f} corrected")
+    print(f"all policies together (parallel): {total:.1f} s")
 
 
 def _with_fidelity(scenario: Path, fidelity: str, tmp: str) -> Path:
@@ -121,6 +157,7 @@ def main() -> None:
     ap.add_argument("--shell24", action="store_true", help="run the 24-satellite comparison instead")
     ap.add_argument("--horizons", default=None,
                     help="comma-separated horizons in years: the 24-satellite budgets cut at each (one run per policy)")
+    ap.add_argument("--mega", action="store_true", help="run the 10,008-satellite six-shell constellation")
     ap.add_argument("--fidelity", default="mean", choices=("numerical", "mean"),
                     help="propagation of the 1,584-satellite runs (mean: the semi-analytic fast path, default; "
                          "numerical: heyoka throughout)")
@@ -130,6 +167,8 @@ def main() -> None:
                           [p.strip() for p in args.policies.split(",")])
     elif args.shell24:
         shell_24(args.years)
+    elif args.mega:
+        mega(args.years, [p.strip() for p in args.policies.split(",")])
     else:
         shell_1584(args.years, [p.strip() for p in args.policies.split(",")], args.fidelity)
 

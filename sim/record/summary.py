@@ -37,41 +37,56 @@ from sim.record import accounting as acc
 def box_statistics(samples: pd.DataFrame, boxes: dict[str, float], reentered=frozenset()) -> pd.DataFrame:
     """Per satellite: ``acquired_t_ns``, ``time_in_box_fraction`` and ``max_abs_<dev>`` after acquisition, over
     its active samples; for the satellites in ``reentered`` (ids) every sample after the reentry (at least one)
-    counts as outside the box (in the fraction, not in the maxima)."""
+    counts as outside the box (in the fraction, not in the maxima).
+
+    Vectorised over the whole table (one pass, rows grouped by satellite in time order): a per-satellite loop
+    cost about 1 ms a satellite, 12 s for a 10,000-satellite run.
+    """
     cols = [f"dev_{k}" for k in boxes if f"dev_{k}" in samples]
-    ids = samples["sat_id"].unique() if len(samples) else []
+    if not len(samples):
+        return pd.DataFrame()
+    codes, ids = pd.factorize(samples["sat_id"], sort=False)  # ids in order of first appearance
+    n = len(ids)
+    status = samples["status"].to_numpy() if "status" in samples else None
+    active = np.ones(len(samples), dtype=bool) if status is None else status == "active"
+    fallen = np.ones(n, dtype=np.int64)
+    if status is not None:
+        fallen = np.maximum(np.bincount(codes[status == "reentered"], minlength=n), 1)
+    order = np.flatnonzero(active)
+    order = order[np.argsort(codes[order], kind="stable")]  # active rows, by satellite, in time order
+    code = codes[order]
+    n_active = np.bincount(code, minlength=n)
+    start = np.concatenate([[0], np.cumsum(n_active)[:-1]])
+    pos = np.arange(order.size) - start[code]  # index of each row within its satellite's active rows
+    inside = np.ones(order.size, dtype=bool)
+    dev = {}
+    for c in cols:
+        dev[c] = np.abs(samples[c].to_numpy(dtype=float)[order])
+        with np.errstate(invalid="ignore"):
+            inside &= dev[c] <= boxes[c[4:]] * (1 + 1e-9)
+    first = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(first, code[inside], pos[inside])
+    acquired = first < np.iinfo(np.int64).max
+    after = pos >= np.where(acquired, first, 0)[code]  # from acquisition on (every row if never acquired)
+    peak = {}
+    for c in cols:
+        peak[c] = np.full(n, np.nan)
+        np.fmax.at(peak[c], code[after], dev[c][after])
+    extra = np.where(np.isin(ids, list(reentered)), fallen, 0)
+    tib = np.bincount(code[inside], minlength=n) / np.maximum(n_active - np.where(acquired, first, 0) + extra, 1)
+    t_first = samples["t_ns"].to_numpy()[order][np.minimum(start + np.where(acquired, first, 0), order.size - 1)]
     rows = []
-    for sid, g in samples.groupby("sat_id", sort=False):
-        fallen = max(int((g["status"] == "reentered").sum()), 1) if "status" in g else 1
-        g = g[g["status"] == "active"] if "status" in g else g
+    for k, sid in enumerate(ids):
         row = {"sat_id": sid}
-        if not cols or g.empty:
+        if not cols or n_active[k] == 0:
             row.update({"acquired_t_ns": None, "time_in_box_fraction": None})
-            for c in cols:
-                row["max_abs_" + c] = None
-            rows.append(row)
-            continue
-        inside = np.ones(len(g), dtype=bool)
-        for c in cols:
-            inside &= np.abs(g[c].to_numpy()) <= boxes[c[4:]] * (1 + 1e-9)
-        if sid in reentered:  # the samples after the fall (at least one): out of the box, never acquisition
-            inside = np.append(inside, np.zeros(fallen, dtype=bool))
-        first = int(np.argmax(inside)) if inside.any() else None
-        if first is None:
-            row.update({"acquired_t_ns": None, "time_in_box_fraction": 0.0})
-            for c in cols:
-                row["max_abs_" + c] = float(np.nanmax(np.abs(g[c].to_numpy())))
+            row.update({"max_abs_" + c: None for c in cols})
         else:
-            after = slice(first, None)
-            row.update({"acquired_t_ns": int(g["t_ns"].to_numpy()[first]),
-                        "time_in_box_fraction": float(inside[after].mean())})
-            for c in cols:
-                row["max_abs_" + c] = float(np.nanmax(np.abs(g[c].to_numpy()[after])))
+            row.update({"acquired_t_ns": int(t_first[k]) if acquired[k] else None,
+                        "time_in_box_fraction": float(tib[k]) if acquired[k] else 0.0})
+            row.update({"max_abs_" + c: float(peak[c][k]) for c in cols})
         rows.append(row)
-    out = pd.DataFrame(rows)
-    if len(ids) and out.empty:
-        out = pd.DataFrame({"sat_id": ids})
-    return out
+    return pd.DataFrame(rows)
 
 
 def orbit_change(samples: pd.DataFrame, ids, earth: EarthModel) -> pd.DataFrame:
