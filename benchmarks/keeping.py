@@ -51,15 +51,21 @@ def _per_shell(summary: dict) -> dict[str, tuple[int, float, float]]:
             for name, sats in shells.items()}
 
 
+def _side_by_side(scenario: Path, years: float, policies: list[str], tmp: str) -> tuple[list, float]:
+    """Run ``scenario`` under each policy, each in its own process (two at a time): the ``_one`` results and the
+    wall time of them all."""
+    jobs = [(str(scenario), str(Path(tmp) / p), years, p) for p in policies]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=min(2, len(jobs))) as pool:
+        results = list(pool.map(_one, jobs))
+    return results, time.perf_counter() - t0
+
+
 def mega(years: float, policies: list[str]) -> None:
     """The 10,008-satellite constellation (``mega_10008.toml``, mean path), each policy in its own process."""
-    scenario = ROOT / "constellations" / "scenarios" / "mega_10008.toml"
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [(str(scenario), str(Path(tmp) / p), years, p) for p in policies]
-        t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=min(2, len(jobs))) as pool:
-            results = list(pool.map(_one, jobs))
-        total = time.perf_counter() - t0
+        results, total = _side_by_side(ROOT / "constellations" / "scenarios" / "mega_10008.toml", years, policies,
+                                       tmp)
     print(f"== 10,008 satellites in six shells x {years:g} years, mean-element propagation ==")
     for policy, wall, s in results:
         t = s["totals"]
@@ -85,11 +91,7 @@ def _with_fidelity(scenario: Path, fidelity: str, tmp: str) -> Path:
 def shell_1584(years: float, policies: list[str], fidelity: str = "mean") -> None:
     with tempfile.TemporaryDirectory() as tmp:
         scenario = _with_fidelity(ROOT / "constellations" / "scenarios" / "shell_1584_550.toml", fidelity, tmp)
-        jobs = [(str(scenario), str(Path(tmp) / p), years, p) for p in policies]
-        t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=min(2, len(jobs))) as pool:
-            results = list(pool.map(_one, jobs))
-        total = time.perf_counter() - t0
+        results, total = _side_by_side(scenario, years, policies, tmp)
     print(f"== 1,584-satellite shell (72 x 22, 550 km, 53 deg) x {years:g} years, {fidelity} propagation ==")
     for policy, wall, s in results:
         t = s["totals"]
