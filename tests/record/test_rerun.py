@@ -7,6 +7,7 @@ that prints its wall time (no timing assertion) and checks the recording's manif
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -560,14 +561,14 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-@pytest.mark.filterwarnings("ignore:RRD file has no footer")      # a server's saved stream has no manifest
-def test_live_stream_to_a_rerun_server(tmp_path):
-    """``--spawn``'s path against a real Rerun gRPC server on 127.0.0.1 that saves what arrives."""
+@contextlib.contextmanager
+def _rerun_server(save_path):
+    """A real Rerun gRPC server on 127.0.0.1 that saves what arrives to ``save_path``; yields its port. On exit it
+    is stopped with SIGINT, which makes it complete its file."""
     from sim.record.rerun.recorder import _listening, find_viewer
 
-    samples, manoeuvres, events, *_ = make_tables(n_times=12)
-    port, got = _free_port(), tmp_path / "arrived.rrd"
-    server = subprocess.Popen([find_viewer(), "--save", str(got), "--bind", "127.0.0.1", "--port", str(port)],
+    port = _free_port()
+    server = subprocess.Popen([find_viewer(), "--save", str(save_path), "--bind", "127.0.0.1", "--port", str(port)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               env={**os.environ, "RERUN_ANALYTICS": "0"})
     try:
@@ -575,6 +576,22 @@ def test_live_stream_to_a_rerun_server(tmp_path):
         while not _listening("127.0.0.1", port):
             assert server.poll() is None and time.monotonic() < deadline, "the Rerun server did not start"
             time.sleep(0.1)
+        yield port
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")      # a server's saved stream has no manifest
+def test_live_stream_to_a_rerun_server(tmp_path):
+    """``--spawn``'s path against a real Rerun gRPC server on 127.0.0.1 that saves what arrives."""
+    samples, manoeuvres, events, *_ = make_tables(n_times=12)
+    got = tmp_path / "arrived.rrd"
+    with _rerun_server(got) as port:
         live = RerunRecorder(batch_rows=10)
         live.start({"epoch_utc": EPOCH, "name": "live"}, spawn=True, rrd_path=None, port=port)
         for _, chunk in samples.groupby("t_ns", sort=True):
@@ -583,13 +600,6 @@ def test_live_stream_to_a_rerun_server(tmp_path):
         live.on_events(events)
         live.close()
         time.sleep(0.5)
-    finally:
-        server.send_signal(signal.SIGINT)                               # the server completes its file
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
     out = read_rrd(got)
     assert out["meta"]["run_name"].iloc[0] == "live"
     pos = out["positions"]
@@ -667,19 +677,10 @@ def test_live_stream_has_the_formation_views(tmp_path):
     forwarded from the Parquet parts, arrive at a real Rerun gRPC server on 127.0.0.1."""
     from sim.engine.fleet import ACTIVE, REENTERED
     from sim.record.parquet import ParquetRecorder
-    from sim.record.rerun.recorder import _listening, find_viewer
-
     samples, manoeuvres, events, *_ = make_tables(n_times=12)
     samples["status"] = "active"
-    port, got = _free_port(), tmp_path / "arrived.rrd"
-    server = subprocess.Popen([find_viewer(), "--save", str(got), "--bind", "127.0.0.1", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              env={**os.environ, "RERUN_ANALYTICS": "0"})
-    try:
-        deadline = time.monotonic() + 20
-        while not _listening("127.0.0.1", port):
-            assert server.poll() is None and time.monotonic() < deadline, "the Rerun server did not start"
-            time.sleep(0.1)
+    got = tmp_path / "arrived.rrd"
+    with _rerun_server(got) as port:
         tables = ParquetRecorder(tmp_path / "run")
         live = RerunRecorder()
         meta = {"epoch_utc": EPOCH, "name": "live pair",
@@ -696,13 +697,6 @@ def test_live_stream_has_the_formation_views(tmp_path):
         live.flush_from(tables)
         live.close()
         time.sleep(0.5)
-    finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
     out = read_rrd(got)
     views = out["blueprint"]
     first = set(views.loc[views["store"] == 0, "space_origin"])
