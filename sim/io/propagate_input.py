@@ -211,12 +211,7 @@ def _number(obj: dict, sec: Section, key: str, where: str, src: str, *, required
 
 def _bounds_text(f: Field, unit: str) -> str:
     """``"must be in [lo, hi] unit"`` (``(`` for an open bound), or ``"must be > lo unit"`` with one bound."""
-    lo = ("(", ">", f.gt) if f.gt is not None else ("[", ">=", f.ge) if f.ge is not None else None
-    hi = (")", "<", f.lt) if f.lt is not None else ("]", "<=", f.le) if f.le is not None else None
-    if lo and hi:
-        return f"must be in {lo[0]}{lo[2]:g}, {hi[2]:g}{hi[0]} {unit}"
-    one = lo or hi
-    return f"must be {one[1]} {one[2]:g} {unit}"
+    return f"{f.bounds_text(number='{:g}'.format)} {unit}"
 
 
 def _vector3(obj: dict, sec: Section, key: str, where: str, src: str) -> np.ndarray:

@@ -133,13 +133,7 @@ def _num(x: float) -> str:
 def _bound_text(f: Field) -> str:
     """``"must be in [lo, hi] (unit)"`` (``(`` for an open bound) or ``"must be >= lo (unit)"``, then the reason of
     the range (``f.why``) is added by the caller."""
-    lo = ("(", ">", f.gt) if f.gt is not None else ("[", ">=", f.ge) if f.ge is not None else None
-    hi = (")", "<", f.lt) if f.lt is not None else ("]", "<=", f.le) if f.le is not None else None
-    u = f" ({f.unit.label})" if f.unit.label else ""
-    if lo and hi:
-        return f"must be in {lo[0]}{_num(lo[2])}, {_num(hi[2])}{hi[0]}{u}"
-    one = lo or hi
-    return f"must be {one[1]} {_num(one[2])}{u}"
+    return f.bounds_text(number=_num) + (f" ({f.unit.label})" if f.unit.label else "")
 
 
 def _finite(x) -> bool:

@@ -34,9 +34,7 @@ def describe(x) -> str:
 
 
 def _bounds_text(f: S.Field, unit: S.Unit) -> str:
-    interval = f.interval(f.unit.to_si / unit.to_si)
-    text = f"must be in {interval}" if interval[0] in "([" else f"must be {interval}"
-    return text + (f" ({unit.label})" if unit.label else "")
+    return f.bounds_text(f.unit.to_si / unit.to_si) + (f" ({unit.label})" if unit.label else "")
 
 
 def _out_of_bounds(f: S.Field, unit: S.Unit, raw, index: int | None = None) -> Bad:

@@ -116,18 +116,21 @@ class Field:
         return ((self.gt is None or x > self.gt * to_si) and (self.ge is None or x >= self.ge * to_si)
                 and (self.lt is None or x < self.lt * to_si) and (self.le is None or x <= self.le * to_si))
 
-    def interval(self, scale: float = 1.0) -> str:
-        """The bounds as text, times ``scale`` (``"(0, 36525]"``, ``">= 1"``; ``""`` when unbounded): the open
-        side of the strict bound where both are given."""
-        lo = ("(", self.gt) if self.gt is not None else ("[", self.ge) if self.ge is not None else None
-        hi = (")", self.lt) if self.lt is not None else ("]", self.le) if self.le is not None else None
+    def interval(self, scale: float = 1.0, number: Callable[[float], str] = "{:.10g}".format) -> str:
+        """The bounds as text, times ``scale``, each written by ``number`` (``"(0, 36525]"``, ``">= 1"``; ``""``
+        when unbounded): the open side of the strict bound where both are given."""
+        lo = ("(", ">", self.gt) if self.gt is not None else ("[", ">=", self.ge) if self.ge is not None else None
+        hi = (")", "<", self.lt) if self.lt is not None else ("]", "<=", self.le) if self.le is not None else None
         if lo and hi:
-            return f"{lo[0]}{lo[1] * scale:.10g}, {hi[1] * scale:.10g}{hi[0]}"
-        if lo:
-            return f"{'>' if lo[0] == '(' else '>='} {lo[1] * scale:.10g}"
-        if hi:
-            return f"{'<' if hi[0] == ')' else '<='} {hi[1] * scale:.10g}"
-        return ""
+            return f"{lo[0]}{number(lo[2] * scale)}, {number(hi[2] * scale)}{hi[0]}"
+        one = lo or hi
+        return f"{one[1]} {number(one[2] * scale)}" if one else ""
+
+    def bounds_text(self, scale: float = 1.0, number: Callable[[float], str] = "{:.10g}".format) -> str:
+        """``"must be in [lo, hi]"`` or ``"must be >= lo"`` (:meth:`interval`), the start of an out-of-bounds
+        message (each reader adds the unit in its own way)."""
+        interval = self.interval(scale, number)
+        return f"must be in {interval}" if interval[:1] in ("(", "[") else f"must be {interval}"
 
     @property
     def input_keys(self) -> tuple[str, ...]:
